@@ -1,0 +1,222 @@
+//! Text and JSON reports of the command-line tools (`modes`, `check-config`), kept apart from
+//! argument parsing so they can be tested.
+
+use crate::modes::{self, GroupCount, ModeError, describe, iter_modes};
+use crate::system::System;
+use serde::Serialize;
+use std::fmt::Write;
+
+/// Most modes `--list` prints.
+pub const MAX_LISTED_MODES: u128 = 4096;
+
+/// The `modes` report: counts per group and total; with `list`, every mode (refused politely
+/// beyond [`MAX_LISTED_MODES`]). Parts of a `--arms/--bases` system are named by
+/// [`synthetic_system`].
+pub fn modes_report(system: &System, json: bool, list: bool) -> Result<String, String> {
+    let counts = modes::counts(system.n() as u64, system.m() as u64).map_err(|e| e.to_string())?;
+    if list && counts.total > MAX_LISTED_MODES {
+        return Err(format!(
+            "this system has {} modes; --list prints at most {MAX_LISTED_MODES}. Use the counts (without --list), \
+             or select target sets directly in the console",
+            counts.total
+        ));
+    }
+    if json {
+        let report = ModesJson {
+            arms: counts.arms,
+            bases: counts.bases,
+            total: counts.total,
+            groups: counts.groups,
+            modes: list.then(|| mode_list(system)),
+        };
+        return serde_json::to_string(&report).map_err(|e| e.to_string());
+    }
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "system: {} arm(s) (n), {} base(s) (m)",
+        counts.arms, counts.bases
+    );
+    for g in &counts.groups {
+        let _ = writeln!(out, "  group {}  {:<44} {:>8}", g.group, g.name, g.count);
+    }
+    let _ = writeln!(
+        out,
+        "  total (Equation 1)                                    {:>10}",
+        counts.total
+    );
+    if list {
+        let _ = writeln!(out);
+        for (i, mode) in iter_modes(system.n(), system.m()).enumerate() {
+            let d = describe(system, &mode);
+            let _ = writeln!(
+                out,
+                "  {:>4}  group {}  {}",
+                i + 1,
+                d.group,
+                d.targets.join(" + ")
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// The JSON of `modes --json` (and of `GET /api/modes`): exact integers, keys in this order.
+#[derive(Debug, Serialize)]
+pub struct ModesJson {
+    /// `n`.
+    pub arms: u32,
+    /// `m`.
+    pub bases: u32,
+    /// Equation (1).
+    pub total: u128,
+    /// Each existing group.
+    pub groups: Vec<GroupCount>,
+    /// Every mode, for small systems when asked.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modes: Option<Vec<ModeEntry>>,
+}
+
+/// One mode in a list.
+#[derive(Debug, Serialize)]
+pub struct ModeEntry {
+    /// Group number.
+    pub group: u8,
+    /// Group name.
+    pub name: &'static str,
+    /// Target part ids.
+    pub targets: Vec<String>,
+}
+
+/// The modes JSON of a system, with the list of modes when it has at most
+/// [`MAX_LISTED_MODES`] and `list` is asked.
+pub fn modes_json(system: &System, list: bool) -> Result<ModesJson, ModeError> {
+    let counts = modes::counts(system.n() as u64, system.m() as u64)?;
+    let small = counts.total <= MAX_LISTED_MODES;
+    Ok(ModesJson {
+        arms: counts.arms,
+        bases: counts.bases,
+        total: counts.total,
+        groups: counts.groups,
+        modes: (list && small).then(|| mode_list(system)),
+    })
+}
+
+/// Every mode of a (small) system: group, name and targets, in the fixed order.
+pub fn mode_list(system: &System) -> Vec<ModeEntry> {
+    iter_modes(system.n(), system.m())
+        .map(|mode| {
+            let d = describe(system, &mode);
+            ModeEntry {
+                group: d.group,
+                name: d.name,
+                targets: d.targets,
+            }
+        })
+        .collect()
+}
+
+/// A system of `n` arms and `m` bases for the `modes` command: units `r1`, `r2`, …; the first
+/// `min(n, m)` are mobile manipulators, then fixed arms, then bases without arms.
+pub fn synthetic_system(n: u64, m: u64) -> Result<System, String> {
+    modes::counts(n, m).map_err(|e| e.to_string())?;
+    let (n, m) = (n as usize, m as usize);
+    let mut text = String::new();
+    for k in 0..n.max(m) {
+        let _ = writeln!(text, "[[unit]]\nid = \"r{}\"", k + 1);
+        if k < m {
+            let _ = writeln!(text, "[unit.base]\nkind = \"holonomic\"");
+        }
+        if k < n {
+            if k < m {
+                let _ = writeln!(
+                    text,
+                    "[unit.arm]\nbase_from_mount = {{}}\nreach = {{ max_radius = 1.0 }}"
+                );
+            } else {
+                let _ = writeln!(
+                    text,
+                    "[unit.arm]\nworld_from_mount = {{ p = [{k}, 0, 0] }}\nreach = {{ max_radius = 1.0 }}"
+                );
+            }
+        }
+    }
+    System::from_text(&text, std::path::Path::new("synthetic.toml"))
+        .map(|(_, s)| s)
+        .map_err(|e| e.to_string())
+}
+
+/// The `check-config` summary of a valid system.
+pub fn system_summary(system: &System) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "system `{}`: {} arm(s), {} base(s)",
+        system.name,
+        system.n(),
+        system.m()
+    );
+    for u in &system.units {
+        let mut parts = Vec::new();
+        if let Some(b) = u.base {
+            let base = &system.bases[b];
+            parts.push(format!(
+                "base {:?} {:.2}x{:.2} m",
+                base.kind, base.size[0], base.size[1]
+            ));
+        }
+        if let Some(a) = u.arm {
+            let arm = &system.arms[a];
+            let mount = match arm.base() {
+                Some(_) => "on its base",
+                None => "fixed",
+            };
+            parts.push(format!(
+                "arm `{}` {mount}, reach {:.2}-{:.2} m, max {:.2} m/s",
+                arm.label, arm.reach.min_radius, arm.reach.max_radius, arm.max_speed
+            ));
+        }
+        let _ = writeln!(out, "  {:<10} {}  ({})", u.id, parts.join("; "), u.label);
+    }
+    if let Ok(c) = modes::counts(system.n() as u64, system.m() as u64) {
+        let per: Vec<String> = c
+            .groups
+            .iter()
+            .map(|g| format!("g{}:{}", g.group, g.count))
+            .collect();
+        let _ = writeln!(out, "  modes: {} ({})", c.total, per.join(" "));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_report_is_one_object_with_exact_integers() {
+        let s = synthetic_system(2, 2).expect("valid");
+        let out = modes_report(&s, true, false).expect("report");
+        let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+        assert_eq!(v["total"], 11);
+        assert_eq!(v["groups"].as_array().map(|g| g.len()), Some(6));
+        let big = synthetic_system(64, 3).expect("valid");
+        let out = modes_report(&big, true, false).expect("report");
+        let expect = (1u128 << 64) + (1u128 << 4) + 3 - 3;
+        assert!(out.contains(&format!("\"total\":{expect}")), "{out}");
+    }
+
+    #[test]
+    fn list_refuses_large_systems() {
+        let s = synthetic_system(2, 1).expect("valid");
+        let out = modes_report(&s, false, true).expect("small");
+        let listed = out
+            .lines()
+            .filter(|l| l.trim_start().starts_with(char::is_numeric))
+            .count();
+        assert_eq!(listed, 6, "{out}");
+        let big = synthetic_system(20, 0).expect("valid");
+        let err = modes_report(&big, false, true).expect_err("too many");
+        assert!(err.contains("at most"), "{err}");
+    }
+}

@@ -1,0 +1,19 @@
+//! coop-teleop: an operator console for cooperative teleoperation of several optically
+//! localised mobile manipulators, after Peers & Zhou, "Bimanual Telemanipulation Framework
+//! Utilising Multiple Optically Localised Cooperative Mobile Manipulators".
+//!
+//! The shape: a pure, deterministic control core at the centre ([`modes`], [`control`]) that
+//! never does I/O, and adapters around it: the embedded simulator, ROS robots through
+//! rosbridge, OptiTrack NatNet, a gamepad on the server (gilrs), and the HTTP/WebSocket server
+//! that streams state to the web console.
+
+pub mod backend;
+pub mod cli;
+pub mod config;
+pub mod control;
+pub mod geometry;
+pub mod modes;
+pub mod natnet;
+pub mod ros;
+pub mod runtime;
+pub mod system;

@@ -1,0 +1,99 @@
+//! The `coop-teleop` binary: the console server and its lab commands.
+//!
+//! `coop-teleop` alone runs the console on the paper's simulated system; see `--help`.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use coop_teleop::system::System;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "coop-teleop",
+    version,
+    about = "Cooperative teleoperation console for several mobile manipulators"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the console (the default): control loop, robots, motion capture, web UI.
+    Serve(coop_teleop::runtime::ServeArgs),
+    /// Count (and list) the modes of a system: Equation (1) per group.
+    Modes {
+        /// Number of arms (manipulators), n >= 2.
+        #[arg(long, required_unless_present = "config")]
+        arms: Option<u64>,
+        /// Number of mobile bases, m >= 0.
+        #[arg(long, default_value_t = 0)]
+        bases: u64,
+        /// Take n, m and the part ids from a config file instead.
+        #[arg(long, conflicts_with = "arms")]
+        config: Option<PathBuf>,
+        /// Print exactly one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Also list every mode (small systems only).
+        #[arg(long)]
+        list: bool,
+    },
+    /// Validate a config file and print the system summary.
+    CheckConfig {
+        /// The config file.
+        file: PathBuf,
+    },
+    /// OptiTrack NatNet tools.
+    #[command(subcommand)]
+    Natnet(coop_teleop::natnet::cli::NatnetCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        None => coop_teleop::runtime::serve(coop_teleop::runtime::ServeArgs::default()),
+        Some(Command::Serve(args)) => coop_teleop::runtime::serve(args),
+        Some(Command::Modes {
+            arms,
+            bases,
+            config,
+            json,
+            list,
+        }) => {
+            let system = match (config, arms) {
+                (Some(file), _) => System::load(&file)?.1,
+                (None, Some(n)) => {
+                    coop_teleop::cli::synthetic_system(n, bases).map_err(anyhow::Error::msg)?
+                }
+                (None, None) => anyhow::bail!("give --arms N (and --bases M), or --config FILE"),
+            };
+            let report =
+                coop_teleop::cli::modes_report(&system, json, list).map_err(anyhow::Error::msg)?;
+            print!("{report}");
+            if json {
+                println!();
+            }
+            Ok(())
+        }
+        Some(Command::CheckConfig { file }) => {
+            let (_, system) = System::load(&file).with_context(|| "the config is not valid")?;
+            println!("{}: ok", file.display());
+            print!("{}", coop_teleop::cli::system_summary(&system));
+            Ok(())
+        }
+        Some(Command::Natnet(cmd)) => coop_teleop::natnet::cli::run(cmd),
+    }
+}
