@@ -345,6 +345,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
         #[test]
         fn planar_compose_inverse_is_identity(a in planar(), b in planar()) {
             let i = a.compose(a.inverse());

@@ -16,4 +16,5 @@ pub mod modes;
 pub mod natnet;
 pub mod ros;
 pub mod runtime;
+pub mod sim;
 pub mod system;

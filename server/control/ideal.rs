@@ -7,8 +7,13 @@
 
 use super::{ArmFeedback, BaseFeedback, Stamped, TickInput, TickOutput};
 use crate::control::safety::OperatorInput;
+use crate::geometry::wrap_angle;
 use crate::geometry::{Iso, move_base};
 use crate::system::System;
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+use std::fmt::Write;
+use std::sync::Arc;
 
 /// Exact plant state.
 #[derive(Clone, Debug)]
@@ -94,4 +99,107 @@ impl IdealPlant {
             } => self.world_from_base[*base] * base_from_mount * self.mount_from_ee[i],
         }
     }
+}
+
+/// A system of units evenly spaced on a circle around a shared object, each facing it, with
+/// every arm's EE on the object's sphere: the standard fixture of property tests and benchmarks.
+#[derive(Clone, Debug)]
+pub struct CircleSpec {
+    /// Per unit: (has base, base kind: 0 holonomic, 1 legged, 2 skid-steer, has arm).
+    pub units: Vec<(bool, usize, bool)>,
+    /// Distance of the units from the object centre, metres.
+    pub radius: f64,
+    /// Radius of the object's sphere, metres.
+    pub object_radius: f64,
+    /// Height of the object centre, metres.
+    pub object_height: f64,
+    /// Per unit: offsets of x, y (metres) and heading (radians) from the even arrangement.
+    pub jitter: Vec<(f64, f64, f64)>,
+    /// How much room each arm's reach leaves around its start, metres.
+    pub reach_slack: f64,
+}
+
+const MOUNT_HEIGHT: f64 = 0.4;
+const MOUNT_FORWARD: f64 = 0.2;
+
+/// Builds the system (through its TOML config, so the config path is exercised) and an exact
+/// plant at its initial poses.
+pub fn circle_system(spec: &CircleSpec) -> (Arc<System>, IdealPlant) {
+    let kinds = ["holonomic", "legged", "skid_steer"];
+    let k = spec.units.len();
+    let mut text = String::new();
+    let mut bases = Vec::new();
+    let mut ees = Vec::new();
+    let centre = Vector3::new(0.0, 0.0, spec.object_height);
+    for (i, (has_base, kind, has_arm)) in spec.units.iter().enumerate() {
+        let (jx, jy, jyaw) = spec.jitter[i];
+        let theta = 2.0 * PI * i as f64 / k as f64;
+        let pos = Vector3::new(
+            spec.radius * theta.cos() + jx,
+            spec.radius * theta.sin() + jy,
+            0.0,
+        );
+        let facing = wrap_angle(theta + PI + jyaw);
+        let world_from_unit = Iso::from_parts(
+            Translation3::from(pos),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), facing),
+        );
+        let _ = writeln!(text, "[[unit]]\nid = \"u{i}\"");
+        if *has_base {
+            let _ = writeln!(
+                text,
+                "[unit.base]\nkind = \"{}\"\nmax_velocity = [1.0, 1.0, 1.5]\nmax_accel = [3.0, 3.0, 6.0]",
+                kinds[*kind]
+            );
+            bases.push(world_from_unit);
+        }
+        if *has_arm {
+            let mount = Iso::translation(MOUNT_FORWARD, 0.0, MOUNT_HEIGHT);
+            let world_from_mount = world_from_unit * mount;
+            // The EE on the sphere, on the side facing this unit, pointing at the centre.
+            let dir = (pos - centre).normalize();
+            let p = centre + dir * spec.object_radius;
+            let world_from_ee = Iso::from_parts(
+                Translation3::from(p),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), facing),
+            );
+            let mount_from_ee = world_from_mount.inverse() * world_from_ee;
+            // A reach that leaves `reach_slack` of room around the start.
+            let e = mount_from_ee.translation.vector;
+            let r = (e - Vector3::new(0.0, 0.0, 0.1)).norm();
+            let slack = spec.reach_slack;
+            let reach = format!(
+                "reach = {{ shoulder = [0, 0, 0.1], min_radius = {}, max_radius = {}, z_min = {}, z_max = {} }}",
+                (r - slack - 0.2).max(0.0),
+                r + slack,
+                e.z - slack - 0.1,
+                e.z + slack
+            );
+            let speeds = format!(
+                "max_speed = {}\nmax_angular_speed = {}",
+                0.1 + 5.0 * slack,
+                0.5 + 10.0 * slack
+            );
+            if *has_base {
+                let _ = writeln!(
+                    text,
+                    "[unit.arm]\nbase_from_mount = {{ p = [{MOUNT_FORWARD}, 0, {MOUNT_HEIGHT}] }}\n{reach}\n{speeds}"
+                );
+            } else {
+                let t = world_from_mount.translation.vector;
+                let _ = writeln!(
+                    text,
+                    "[unit.arm]\nworld_from_mount = {{ p = [{}, {}, {}], rpy_deg = [0, 0, {}] }}\n{reach}\n{speeds}",
+                    t.x,
+                    t.y,
+                    t.z,
+                    facing.to_degrees()
+                );
+            }
+            ees.push(mount_from_ee);
+        }
+    }
+    let (_, system) = System::from_text(&text, std::path::Path::new("prop.toml"))
+        .expect("circle_system writes a valid config");
+    (Arc::new(system), IdealPlant::new(bases, ees))
 }

@@ -22,6 +22,8 @@ pub mod formation;
 pub mod ideal;
 pub mod limits;
 pub mod object;
+#[cfg(test)]
+mod proptests;
 pub mod safety;
 
 use crate::config::ControlConfig;
@@ -710,7 +712,9 @@ impl Controller {
                 else {
                     continue;
                 };
-                if !active {
+                // Followers move (and integrate) only while the operator commands motion: a
+                // zero command moves nothing, not even to close a residual formation error.
+                if !moving_request {
                     continue;
                 }
                 let input = FollowerInput {

@@ -188,6 +188,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
         #[test]
         fn grasps_reproduce_the_ees(pts in prop::collection::vec((-2.0..2.0f64, -2.0..2.0f64, 0.0..2.0f64, -3.0..3.0f64), 2..6)) {
             let ees: Vec<(usize, Iso)> = pts.iter().enumerate()

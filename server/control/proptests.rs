@@ -1,0 +1,572 @@
+//! Property tests of the control core against the exact kinematic plant: random systems, poses
+//! and command sequences, checking the invariants of DESIGN §4-§6 on every tick.
+
+use super::ideal::{CircleSpec, IdealPlant, circle_system};
+use super::safety::{OperatorCommand, OperatorInput};
+use super::{Controller, Event, TickOutput};
+use crate::config::ControlConfig;
+use crate::geometry::{Iso, Planar, distance, wrap_angle};
+use crate::modes::{Group, bits};
+use crate::system::{Mount, System};
+use nalgebra::Vector3;
+use proptest::prelude::*;
+use std::sync::Arc;
+
+fn spec() -> impl Strategy<Value = CircleSpec> {
+    (2usize..=5)
+        .prop_flat_map(|k| {
+            (
+                prop::collection::vec((any::<bool>(), 0usize..3, any::<bool>()), k),
+                1.0..1.3f64,
+                0.12..0.3f64,
+                0.6..0.9f64,
+                prop::collection::vec((-0.05..0.05f64, -0.05..0.05f64, -0.2..0.2f64), k),
+                0.03..0.4f64,
+            )
+        })
+        .prop_map(
+            |(mut units, radius, object_radius, object_height, jitter, reach_slack)| {
+                // At least two arms; every unit has an arm or a base.
+                units[0].2 = true;
+                units[1].2 = true;
+                for u in units.iter_mut() {
+                    if !u.2 {
+                        u.0 = true;
+                    }
+                }
+                CircleSpec {
+                    units,
+                    radius,
+                    object_radius,
+                    object_height,
+                    jitter,
+                    reach_slack,
+                }
+            },
+        )
+}
+
+/// One operator action held for some ticks.
+#[derive(Clone, Debug)]
+struct Action {
+    /// Mode selection by index into the system's mode list (mod its length), if any.
+    select: Option<usize>,
+    axes: [f64; 6],
+    deadman: bool,
+    ticks: usize,
+}
+
+fn actions() -> impl Strategy<Value = Vec<Action>> {
+    let axis = prop_oneof![3 => Just(0.0), 2 => -1.0..1.0f64, 1 => Just(1.0), 1 => Just(-1.0)];
+    prop::collection::vec(
+        (
+            prop::option::of(0usize..64),
+            prop::array::uniform6(axis),
+            prop::bool::weighted(0.85),
+            1usize..40,
+        )
+            .prop_map(|(select, axes, deadman, ticks)| Action {
+                select,
+                axes,
+                deadman,
+                ticks,
+            }),
+        1..12,
+    )
+}
+
+fn config() -> ControlConfig {
+    let mut c = ControlConfig::default();
+    c.speeds.base_linear = 0.6;
+    c.speeds.base_angular = 0.8;
+    c.speeds.object_linear = 0.3;
+    c.speeds.object_angular = 1.0;
+    c
+}
+
+struct Run {
+    system: Arc<System>,
+    plant: IdealPlant,
+    ctl: Controller,
+    seq: u64,
+    dt: f64,
+}
+
+impl Run {
+    fn new(spec: &CircleSpec) -> Self {
+        let (system, plant) = circle_system(spec);
+        let ctl = Controller::new(Arc::clone(&system), config());
+        let mut run = Run {
+            system,
+            plant,
+            ctl,
+            seq: 0,
+            dt: 1.0 / 250.0,
+        };
+        // Connect and arm: one command with the deadman released.
+        run.tick([0.0; 6], false, vec![]);
+        run
+    }
+
+    fn tick(&mut self, axes: [f64; 6], deadman: bool, events: Vec<Event>) -> TickOutput {
+        self.seq += 1;
+        let operator = OperatorInput {
+            session: Some(1),
+            command: Some(OperatorCommand {
+                seq: self.seq,
+                axes,
+                deadman,
+                received: self.plant.time,
+            }),
+        };
+        let input = self.plant.input(&self.system, operator, events);
+        let out = self.ctl.step(&input);
+        self.plant.apply(&out, self.dt);
+        out
+    }
+
+    fn world_from_mount(&self, arm: usize, world_from_base: &[Option<Iso>]) -> Option<Iso> {
+        match &self.system.arms[arm].mount {
+            Mount::Fixed { world_from_mount } => Some(*world_from_mount),
+            Mount::OnBase {
+                base,
+                base_from_mount,
+            } => world_from_base[*base].map(|w| w * base_from_mount),
+        }
+    }
+
+    /// World-frame EE targets of the grasp set on this tick (from the same tick's base poses).
+    fn world_targets(&self, out: &TickOutput, grasp: u64) -> Vec<Vector3<f64>> {
+        bits(grasp)
+            .filter_map(|a| {
+                Some(
+                    (self.world_from_mount(a, &out.world_from_base)? * out.arm_targets[a]?)
+                        .translation
+                        .vector,
+                )
+            })
+            .collect()
+    }
+}
+
+fn pairwise(p: &[Vector3<f64>]) -> Vec<f64> {
+    let mut d = Vec::new();
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            d.push((p[i] - p[j]).norm());
+        }
+    }
+    d
+}
+
+fn select_event(system: &System, index: usize) -> Event {
+    let modes: Vec<_> = crate::modes::iter_modes(system.n(), system.m()).collect();
+    let mode = modes[index % modes.len()];
+    let d = crate::modes::describe(system, &mode);
+    Event::Select {
+        group: u64::from(d.group),
+        targets: d.targets,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// The invariants that hold on every tick of every mode.
+    #[test]
+    fn invariants_hold_on_every_tick(spec in spec(), actions in actions()) {
+        let mut run = Run::new(&spec);
+        let mut rest: Option<(u64, Vec<f64>)> = None;
+        let mut prev_zero = false;
+        for action in &actions {
+            let mut events = Vec::new();
+            if let Some(i) = action.select {
+                events.push(select_event(&run.system, i));
+            }
+            for t in 0..action.ticks {
+                let before_targets: Vec<Option<Iso>> = run.ctl.targets.clone();
+                let ev = if t == 0 { std::mem::take(&mut events) } else { Vec::new() };
+                let out = run.tick(action.axes, action.deadman, ev);
+
+                // No NaN from finite input.
+                for c in &out.base_commands {
+                    prop_assert!(c.to_array().iter().all(|v| v.is_finite()), "{c:?}");
+                }
+                for t in out.arm_targets.iter().flatten() {
+                    prop_assert!(crate::geometry::pose_is_finite(t));
+                }
+
+                // Zero command or no deadman: zero motion. Bases get zero at once; targets hold
+                // once the previous tick's motion has been absorbed (two zero ticks in a row).
+                let zero = !action.deadman || action.axes.iter().all(|a| *a == 0.0);
+                if zero {
+                    prop_assert!(out.base_commands.iter().all(|c| c.is_zero()), "bases move without command: {:?}", out.base_commands);
+                    if prev_zero && t > 0 {
+                        for (a, (now, before)) in out.arm_targets.iter().zip(&before_targets).enumerate() {
+                            if let (Some(now), Some(before)) = (now, before) {
+                                prop_assert!(distance(now, before) < 1e-9 && now.rotation.angle_to(&before.rotation) < 1e-9,
+                                    "arm {a} moved without command");
+                            }
+                        }
+                    }
+                }
+                prev_zero = zero;
+
+                // Rigidity: pairwise distances of grasping targets never change while held.
+                match (out.mode.group.cooperative(), run.ctl.object()) {
+                    (true, Some(obj)) => {
+                        let d = pairwise(&run.world_targets(&out, obj.grasp));
+                        match &rest {
+                            Some((g, d0)) if *g == obj.grasp => {
+                                for (a, b) in d.iter().zip(d0) {
+                                    prop_assert!((a - b).abs() <= 1e-9 * b.max(1.0), "distance {a} vs {b}");
+                                }
+                            }
+                            _ => rest = Some((obj.grasp, d)),
+                        }
+                    }
+                    (_, None) => rest = None,
+                    _ => {}
+                }
+
+                // No target ever leaves its reach (the start is feasible; skid-steer followers
+                // cannot follow a lateral motion and are excluded).
+                let skid_follower = matches!(out.mode.group, Group::BasesCarryObject | Group::BasesObjectFixed)
+                    && bits(out.mode.moving_bases()).any(|b| Some(b) != out.mode.leader() && !run.system.bases[b].kind.holonomic());
+                if !skid_follower {
+                    for (a, t) in out.arm_targets.iter().enumerate() {
+                        if let Some(t) = t {
+                            let m = run.system.arms[a].reach.margin(&t.translation.vector);
+                            prop_assert!(m >= -1e-9, "arm {a} target outside reach by {m}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Group 4: roll and yaw keep every EE on the sphere about a fixed centre, two EEs on a line
+    /// through it (paper Figures 7 and 8); pitch moves no EE of a two-arm grasp.
+    #[test]
+    fn rotations_in_group_4(spec in spec(), axis in prop_oneof![Just(3usize), Just(4usize), Just(5usize)], rate in prop_oneof![-1.0..-0.2f64, 0.2..1.0f64], ticks in 10usize..120) {
+        let mut run = Run::new(&spec);
+        let first_two = vec![run.system.arms[0].id.clone(), run.system.arms[1].id.clone()];
+        run.tick([0.0; 6], false, vec![Event::Select { group: 4, targets: first_two }]);
+        let out = run.tick([0.0; 6], true, vec![]);
+        let obj = run.ctl.object().expect("established").clone();
+        let p0 = run.world_targets(&out, obj.grasp);
+        let c0 = obj.world_from_object.translation.vector;
+        let mut axes = [0.0; 6];
+        axes[axis] = rate;
+        for _ in 0..ticks {
+            let out = run.tick(axes, true, vec![]);
+            if out.step_scale < 1.0 {
+                break; // a reach limit acted: the remaining motion is not a pure rotation test
+            }
+            let p = run.world_targets(&out, obj.grasp);
+            let c = run.ctl.object().expect("held").world_from_object.translation.vector;
+            prop_assert!((c - c0).norm() < 1e-9, "the centre does not move");
+            prop_assert!(((p[0] - c).norm() - obj.diameter / 2.0).abs() < 1e-9, "on the circle of diameter D");
+            prop_assert!(((p[0] - c) + (p[1] - c)).norm() < 1e-9, "on a line through the centre");
+            if axis == 4 {
+                prop_assert!((p[0] - p0[0]).norm() < 1e-9 && (p[1] - p0[1]).norm() < 1e-9, "pitch turns the EEs without moving them");
+            }
+        }
+    }
+
+    /// Groups 2 and 6 leave the object's world pose unchanged; groups 3 and 5 keep it constant in
+    /// the leader's frame; followers' desired poses stay rigid with the leader.
+    #[test]
+    fn object_and_formation_per_group(spec in spec(), group in prop_oneof![Just(2u64), Just(3u64), Just(5u64), Just(6u64)],
+                                      axes in prop::array::uniform6(-1.0..1.0f64), ticks in 5usize..80) {
+        let mut run = Run::new(&spec);
+        let m = run.system.m();
+        prop_assume!(if group >= 5 { m >= 2 } else { m >= 1 });
+        run.tick([0.0; 6], false, vec![Event::Select { group, targets: vec![] }]);
+        let out = run.tick([0.0; 6], true, vec![]);
+        prop_assume!(run.ctl.object().is_some() && out.freeze.is_empty());
+        let leader = out.mode.leader().expect("a leader");
+        let w_obj0 = run.ctl.object().expect("held").world_from_object;
+        let wl0 = run.plant.world_from_base[leader];
+        let leader_from_object0 = wl0.inverse() * w_obj0;
+        let mut formation0: Option<Vec<Planar>> = None;
+        for _ in 0..ticks {
+            let wl = out_leader(&run, leader);
+            let out = run.tick(axes, true, vec![]);
+            let w_obj = run.ctl.object().expect("held").world_from_object;
+            match group {
+                2 | 6 => prop_assert!(distance(&w_obj, &w_obj0) < 1e-12 && w_obj.rotation.angle_to(&w_obj0.rotation) < 1e-12),
+                _ => {
+                    let lo = wl.inverse() * w_obj;
+                    prop_assert!(distance(&lo, &leader_from_object0) < 1e-9 && lo.rotation.angle_to(&leader_from_object0.rotation) < 1e-9,
+                        "object constant in the leader's frame");
+                }
+            }
+            if group >= 5 {
+                let wl = Planar::from_pose(&wl);
+                let rel: Vec<Planar> = bits(out.mode.moving_bases())
+                    .filter(|b| *b != leader)
+                    .filter_map(|b| out.formation_targets[b].map(|d| wl.inverse().compose(d)))
+                    .collect();
+                match &formation0 {
+                    None => formation0 = Some(rel),
+                    Some(r0) => {
+                        for (a, b) in rel.iter().zip(r0) {
+                            prop_assert!((a.x - b.x).abs() < 1e-9 && (a.y - b.y).abs() < 1e-9 && wrap_angle(a.yaw - b.yaw).abs() < 1e-9,
+                                "desired follower pose rigid with the leader");
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn out_leader(run: &Run, leader: usize) -> Iso {
+    run.plant.world_from_base[leader]
+}
+
+#[test]
+fn group_one_motion_of_a_grasping_arm_releases_the_object_but_cycling_does_not() {
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (true, 0, true)],
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    };
+    let mut run = Run::new(&spec);
+    run.tick(
+        [0.0; 6],
+        false,
+        vec![Event::Select {
+            group: 4,
+            targets: vec![],
+        }],
+    );
+    assert!(
+        run.ctl.object().is_some(),
+        "entering group 4 establishes the object"
+    );
+    for _ in 0..8 {
+        run.tick([0.0; 6], false, vec![Event::CycleGroup]);
+    }
+    run.tick(
+        [0.0; 6],
+        false,
+        vec![Event::Select {
+            group: 1,
+            targets: vec!["u0.arm".into()],
+        }],
+    );
+    assert!(
+        run.ctl.object().is_some(),
+        "cycling through group 1 releases nothing"
+    );
+    run.tick(
+        [0.0; 6],
+        true,
+        vec![Event::Select {
+            group: 1,
+            targets: vec!["u1.base".into()],
+        }],
+    );
+    assert!(
+        run.ctl.object().is_some(),
+        "a base command of zero releases nothing"
+    );
+    run.tick([0.5, 0.0, 0.0, 0.0, 0.0, 0.0], true, vec![]);
+    assert!(
+        run.ctl.object().is_none(),
+        "moving a grasping arm's base in group 1 releases"
+    );
+}
+
+#[test]
+fn stale_localisation_freezes_cooperative_motion_but_not_group_one() {
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (true, 0, true)],
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    };
+    let mut run = Run::new(&spec);
+    run.tick(
+        [0.0; 6],
+        false,
+        vec![Event::Select {
+            group: 5,
+            targets: vec![],
+        }],
+    );
+    // Localisation stops: every stamp stays at this time.
+    let frozen_at = run.plant.time;
+    let stale_input = |run: &mut Run, axes: [f64; 6], events: Vec<Event>| {
+        run.seq += 1;
+        let operator = OperatorInput {
+            session: Some(1),
+            command: Some(OperatorCommand {
+                seq: run.seq,
+                axes,
+                deadman: true,
+                received: run.plant.time,
+            }),
+        };
+        let mut input = run.plant.input(&run.system, operator, events);
+        for b in &mut input.bases {
+            if let Some(s) = b.world_from_body.as_mut() {
+                s.stamp = frozen_at;
+            }
+        }
+        let out = run.ctl.step(&input);
+        run.plant.apply(&out, run.dt);
+        out
+    };
+    let mut last = None;
+    for _ in 0..100 {
+        last = Some(stale_input(
+            &mut run,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            vec![],
+        ));
+    }
+    let out = last.expect("ran");
+    assert!(
+        !out.tracking_ok && !out.freeze.is_empty(),
+        "{:?}",
+        out.freeze
+    );
+    assert!(
+        out.base_commands.iter().all(|c| c.is_zero()),
+        "frozen: {:?}",
+        out.base_commands
+    );
+    let out = stale_input(
+        &mut run,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        vec![Event::Select {
+            group: 1,
+            targets: vec!["u0.base".into()],
+        }],
+    );
+    assert!(
+        out.tracking_ok && out.base_commands[0].forward > 0.0,
+        "group 1 works without localisation"
+    );
+}
+
+#[test]
+fn estop_latches_until_reset_and_reset_rearms() {
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (true, 0, true)],
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    };
+    let mut run = Run::new(&spec);
+    let go = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    run.tick(
+        go,
+        true,
+        vec![Event::Select {
+            group: 1,
+            targets: vec!["u0.base".into()],
+        }],
+    );
+    assert!(run.tick(go, true, vec![]).base_commands[0].forward > 0.0);
+    assert!(run.tick(go, true, vec![Event::Estop]).base_commands[0].is_zero());
+    for _ in 0..10 {
+        let out = run.tick(go, true, vec![]);
+        assert!(out.safety.estop && out.base_commands[0].is_zero());
+    }
+    let out = run.tick(go, true, vec![Event::Reset]);
+    assert!(
+        !out.safety.estop && out.safety.rearm && out.base_commands[0].is_zero(),
+        "reset needs a deadman release"
+    );
+    run.tick(go, false, vec![]);
+    assert!(run.tick(go, true, vec![]).base_commands[0].forward > 0.0);
+}
+
+#[test]
+fn reach_limit_scales_the_whole_step_and_names_the_arm() {
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (false, 0, true)],
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    };
+    let mut run = Run::new(&spec);
+    run.tick(
+        [0.0; 6],
+        false,
+        vec![Event::Select {
+            group: 4,
+            targets: vec![],
+        }],
+    );
+    let mut limited = None;
+    for _ in 0..2000 {
+        // Push the object straight up: both arms run out of height range.
+        let out = run.tick([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], true, vec![]);
+        if out.step_scale < 1.0 {
+            limited = Some(out);
+            break;
+        }
+    }
+    let out = limited.expect("a limit acts before 2000 ticks");
+    assert!(
+        out.limits
+            .iter()
+            .any(|l| l.kind == super::limits::LimitKind::Reach),
+        "{:?}",
+        out.limits
+    );
+    // Keep pushing: the object slows down and settles at the boundary, nothing leaves reach.
+    let mut z = Vec::new();
+    let mut last = out;
+    for _ in 0..3000 {
+        last = run.tick([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], true, vec![]);
+        z.push(
+            run.ctl
+                .object()
+                .expect("held")
+                .world_from_object
+                .translation
+                .z,
+        );
+        for (a, t) in last.arm_targets.iter().enumerate() {
+            let m = run.system.arms[a]
+                .reach
+                .margin(&t.expect("target").translation.vector);
+            assert!(m >= -1e-9, "arm {a} outside reach by {m}");
+        }
+    }
+    assert!(
+        z[2999] - z[1999] < 1e-3,
+        "settled: {} -> {}",
+        z[1999],
+        z[2999]
+    );
+    let reach = last
+        .limits
+        .iter()
+        .find(|l| l.kind == super::limits::LimitKind::Reach)
+        .expect("still limited");
+    assert!(
+        reach.margin >= -1e-9 && reach.margin < 1e-3,
+        "at the boundary: {reach:?}"
+    );
+    assert!(
+        last.step_scale < 0.01,
+        "almost nothing of the step is applied: {}",
+        last.step_scale
+    );
+}
