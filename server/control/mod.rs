@@ -173,7 +173,8 @@ pub struct TickOutput {
     pub mode: Mode,
     /// The safety gate.
     pub safety: SafetyStatus,
-    /// Every base the mode needs is localised.
+    /// Every base the mode needs is localised (a base's localisation is independent of its
+    /// robot link: motion capture sees a robot whose driver is down).
     pub tracking_ok: bool,
     /// Reasons cooperative motion is frozen (empty when it is not).
     pub freeze: Vec<Freeze>,
@@ -215,6 +216,8 @@ pub struct Controller {
 
 /// Per-tick measurements derived from the feedback.
 struct Measured {
+    base_link_ok: Vec<bool>,
+    arm_link_ok: Vec<bool>,
     world_from_base: Vec<Option<Iso>>,
     world_from_mount: Vec<Option<Iso>>,
     mount_from_ee: Vec<Option<Iso>>,
@@ -378,7 +381,7 @@ impl Controller {
             .enumerate()
             .map(|(j, base)| {
                 let fb = input.bases.get(j)?;
-                let s = fb.world_from_body.filter(|_| fb.link_ok)?;
+                let s = fb.world_from_body?;
                 let age = fresh(&s)?;
                 if !crate::geometry::pose_is_finite(&s.pose) {
                     return None;
@@ -411,6 +414,12 @@ impl Controller {
             })
             .collect();
         Measured {
+            base_link_ok: (0..sys.m())
+                .map(|j| input.bases.get(j).is_some_and(|b| b.link_ok))
+                .collect(),
+            arm_link_ok: (0..sys.n())
+                .map(|i| input.arms.get(i).is_some_and(|a| a.link_ok))
+                .collect(),
             world_from_base,
             world_from_mount,
             mount_from_ee,
@@ -556,13 +565,17 @@ impl Controller {
             }
         }
         for b in bits(needed) {
-            if m.world_from_base[b].is_none() {
+            if !m.base_link_ok[b] {
+                out.freeze.push(Freeze::LinkDown(Part::Base(b)));
+            } else if m.world_from_base[b].is_none() {
                 out.freeze.push(Freeze::StaleLocalisation(b));
+                out.tracking_ok = false;
             }
         }
-        out.tracking_ok = out.freeze.is_empty();
         for a in bits(grasp) {
-            if m.mount_from_ee[a].is_none() {
+            if !m.arm_link_ok[a] {
+                out.freeze.push(Freeze::LinkDown(Part::Arm(a)));
+            } else if m.mount_from_ee[a].is_none() {
                 out.freeze.push(Freeze::NoFeedback(a));
             }
         }

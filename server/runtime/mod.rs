@@ -1,14 +1,43 @@
-//! The running console: control loop, back ends and server, wired together.
+//! The running console: config, back ends, control loop and web server, wired together.
+//!
+//! Lifecycle: [`Console::start`] loads nothing itself (it takes a validated config), builds the
+//! back ends, starts the control-loop thread and the HTTP/WebSocket server, and returns the
+//! bound address and operator token; [`Console::shutdown`] stops the server, then the loop
+//! (which sends every base a zero velocity), then drops the back ends. [`serve`] is the
+//! binary's `serve` command around it.
 
-use std::path::PathBuf;
+mod backends;
+pub mod control_loop;
+pub mod desk;
+pub mod snapshot;
+
+use crate::backend::Clock;
+use crate::config::Config;
+use crate::control::Controller;
+use crate::system::System;
+use anyhow::Context;
+use desk::Desk;
+use rand::Rng;
+use snapshot::Snapshot;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tokio::sync::{oneshot, watch};
+
+/// The config the console runs when none is given.
+pub const DEFAULT_CONFIG: &str = "config/sim-paper.toml";
+/// A copy of it built into the binary, used when the file is not there (binary run elsewhere).
+const BUILTIN_CONFIG: &str = include_str!("../../config/sim-paper.toml");
 
 /// Options of `coop-teleop serve`.
 #[derive(Debug, Default, clap::Args)]
 pub struct ServeArgs {
-    /// Config file. Default: config/sim-paper.toml.
+    /// Config file. Default: config/sim-paper.toml (the paper's simulation; a built-in copy is
+    /// used when the file is not found).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Address to listen on (overrides the config), e.g. 127.0.0.1:0 for a free port.
+    /// Address to listen on, overriding the config's `server.bind`. 127.0.0.1:0 picks a free
+    /// port; 0.0.0.0:8080 accepts browsers on other machines.
     #[arg(long)]
     pub bind: Option<String>,
     /// Operator token (default: a random one, printed at start).
@@ -16,7 +45,213 @@ pub struct ServeArgs {
     pub operator_token: Option<String>,
 }
 
-/// Runs the console until interrupted.
+/// A running console.
+pub struct Console {
+    /// Where it listens.
+    pub addr: SocketAddr,
+    /// The operator token.
+    pub token: String,
+    stop_server: Option<oneshot::Sender<()>>,
+    server: Option<tokio::task::JoinHandle<()>>,
+    control: Option<control_loop::LoopHandle>,
+}
+
+/// Loads a config file, or the built-in paper simulation for the default path when the file is
+/// missing. Returns the config, the system and where it came from.
+pub fn load_config(path: Option<&Path>) -> anyhow::Result<(Config, System, String)> {
+    match path {
+        Some(p) => {
+            let (c, s) = System::load(p)?;
+            Ok((c, s, p.display().to_string()))
+        }
+        None if Path::new(DEFAULT_CONFIG).exists() => {
+            let p = Path::new(DEFAULT_CONFIG);
+            let (c, s) = System::load(p)?;
+            Ok((c, s, DEFAULT_CONFIG.to_string()))
+        }
+        None => {
+            let (c, s) = System::from_text(BUILTIN_CONFIG, Path::new("built-in sim-paper.toml"))?;
+            Ok((c, s, "built-in copy of config/sim-paper.toml".into()))
+        }
+    }
+}
+
+/// A random operator token (128 bits, hex).
+pub fn random_token() -> String {
+    let bytes: [u8; 16] = rand::rng().random();
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl Console {
+    /// Starts everything on the current tokio runtime.
+    pub async fn start(
+        config: Config,
+        system: System,
+        bind: &str,
+        token: String,
+    ) -> anyhow::Result<Console> {
+        if token.is_empty() || token.len() > 256 || !token.chars().all(|c| c.is_ascii_graphic()) {
+            anyhow::bail!(
+                "the operator token must be 1 to 256 printable ASCII characters without spaces"
+            );
+        }
+        let system = Arc::new(system);
+        let clock = Clock::start();
+        let handle = tokio::runtime::Handle::current();
+        let backends = backends::build(&config, &system, &handle, clock)?;
+        let controller = Controller::new(Arc::clone(&system), config.control.clone());
+        let (desk, requests) = Desk::new(token.clone());
+        let desk = Arc::new(desk);
+        let initial = initial_snapshot(&system, &config);
+        let (snap_tx, snap_rx) = watch::channel(Arc::new(initial));
+        let control = control_loop::spawn(control_loop::LoopParts {
+            controller,
+            backends,
+            desk: Arc::clone(&desk),
+            requests,
+            clock,
+            rate_hz: config.control.rate_hz,
+            snapshots: snap_tx,
+        })
+        .context("cannot start the control loop thread")?;
+        let listener = tokio::net::TcpListener::bind(bind)
+            .await
+            .with_context(|| format!("cannot listen on {bind}"))?;
+        let addr = listener.local_addr()?;
+        let app = crate::web::app(&config, Arc::clone(&system), desk, clock, snap_rx);
+        let router = crate::web::router(app);
+        let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let server = tokio::spawn(async move {
+            let served = axum::serve(listener, router)
+                .with_graceful_shutdown(async {
+                    let _ = stop_rx.await;
+                })
+                .await;
+            if let Err(e) = served {
+                tracing::error!("web server stopped: {e}");
+            }
+        });
+        Ok(Console {
+            addr,
+            token,
+            stop_server: Some(stop_tx),
+            server: Some(server),
+            control: Some(control),
+        })
+    }
+
+    /// Stops the server and the loop (bases get zero velocity).
+    pub async fn shutdown(mut self) {
+        if let Some(tx) = self.stop_server.take() {
+            let _ = tx.send(());
+        }
+        if let Some(s) = self.server.take() {
+            // Open WebSockets do not end a graceful shutdown; give it a moment, then move on.
+            let _ = tokio::time::timeout(std::time::Duration::from_secs(2), s).await;
+        }
+        if let Some(c) = self.control.take() {
+            let _ = tokio::task::spawn_blocking(move || c.stop()).await;
+        }
+    }
+}
+
+fn initial_snapshot(system: &System, config: &Config) -> Snapshot {
+    let (n, m) = (system.n(), system.m());
+    let controller = Controller::new(Arc::new(system.clone()), config.control.clone());
+    let input = crate::control::TickInput {
+        time: 0.0,
+        operator: Default::default(),
+        events: vec![],
+        bases: vec![
+            crate::control::BaseFeedback {
+                world_from_body: None,
+                link_ok: false
+            };
+            m
+        ],
+        arms: vec![
+            crate::control::ArmFeedback {
+                mount_from_ee: None,
+                link_ok: false
+            };
+            n
+        ],
+    };
+    let mut c = controller;
+    let output = c.step(&input);
+    let down = || crate::backend::Link::down("none", "starting");
+    Snapshot {
+        output,
+        world_from_base: vec![None; m],
+        mount_from_ee: vec![None; n],
+        base_links: (0..m).map(|_| down()).collect(),
+        arm_links: (0..n).map(|_| down()).collect(),
+        odometry: vec![None; m],
+        localisation: down(),
+        truth: None,
+        operator: Default::default(),
+        motion: Default::default(),
+        stats: Default::default(),
+        object_axes: c.object_axes(),
+    }
+}
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM.
+async fn shutdown_signal() -> anyhow::Result<()> {
+    #[cfg(unix)]
+    {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .context("cannot watch for SIGTERM")?;
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => r.context("cannot wait for Ctrl-C")?,
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    tokio::signal::ctrl_c()
+        .await
+        .context("cannot wait for Ctrl-C")?;
+    Ok(())
+}
+
+/// `coop-teleop serve`: runs the console until Ctrl-C or SIGTERM.
 pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    anyhow::bail!("serve {args:?}: runtime under construction")
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+    let (config, system, source) = load_config(args.config.as_deref())?;
+    let bind = args.bind.unwrap_or_else(|| config.server.bind.clone());
+    let token = args.operator_token.unwrap_or_else(random_token);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    runtime.block_on(async move {
+        tracing::info!(
+            "system `{}` from {source}: {} arm(s), {} base(s)",
+            system.name,
+            system.n(),
+            system.m()
+        );
+        let console = Console::start(config, system, &bind, token).await?;
+        let addr = console.addr;
+        println!("listening on http://{addr}");
+        println!("operator: http://{addr}/?token={}", console.token);
+        if addr.ip().is_unspecified() {
+            println!(
+                "(from other machines use this machine's address instead of {})",
+                addr.ip()
+            );
+        }
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        shutdown_signal().await?;
+        tracing::info!("shutting down: stopping all bases");
+        console.shutdown().await;
+        Ok(())
+    })
 }

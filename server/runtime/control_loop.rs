@@ -1,0 +1,228 @@
+//! The fixed-rate control loop: its own OS thread, never blocked by clients.
+//!
+//! Lifecycle: [`spawn`] starts the thread; every period it drains the operator's requests
+//! (`try_recv`), advances simulated dynamics, reads feedback and localisation, runs one
+//! [`Controller::step`], sends every base velocity and arm target, and publishes a
+//! [`Snapshot`] (a non-blocking `watch` send). Late ticks are counted and skipped, never
+//! bunched. [`LoopHandle::stop`] makes it send zero velocity to every base and exit.
+
+use super::desk::{Desk, Request};
+use super::snapshot::{LoopStats, MotionInfo, Snapshot};
+use crate::backend::{Clock, Link, Manipulator, MobileBase, PoseSource, Steppable};
+use crate::control::{ArmFeedback, BaseFeedback, Controller, Stamped, TickInput};
+use crate::geometry::{BaseVelocity, Iso};
+use crate::sim::SharedWorld;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+
+/// The robot and localisation back ends the loop drives.
+pub struct Backends {
+    /// One per base, in system order.
+    pub bases: Vec<Box<dyn MobileBase>>,
+    /// One per arm, in system order.
+    pub arms: Vec<Box<dyn Manipulator>>,
+    /// Base localisation.
+    pub poses: Box<dyn PoseSource>,
+    /// Things with dynamics to advance each tick.
+    pub steppers: Vec<Box<dyn Steppable>>,
+    /// The simulated world, when any part is simulated (for the object's ground truth).
+    pub sim: Option<SharedWorld>,
+}
+
+/// A running loop.
+pub struct LoopHandle {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl LoopHandle {
+    /// Stops the loop (bases get zero velocity) and waits for the thread.
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take()
+            && t.join().is_err()
+        {
+            tracing::error!("the control loop thread panicked");
+        }
+    }
+}
+
+impl Drop for LoopHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// What the loop needs.
+pub struct LoopParts {
+    /// The control core.
+    pub controller: Controller,
+    /// Robots and localisation.
+    pub backends: Backends,
+    /// The operator's desk.
+    pub desk: Arc<Desk>,
+    /// The desk's request queue.
+    pub requests: mpsc::Receiver<Request>,
+    /// The console clock.
+    pub clock: Clock,
+    /// Loop rate, Hz.
+    pub rate_hz: f64,
+    /// Where snapshots go.
+    pub snapshots: watch::Sender<Arc<Snapshot>>,
+}
+
+/// Starts the loop thread.
+pub fn spawn(parts: LoopParts) -> std::io::Result<LoopHandle> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let thread = std::thread::Builder::new()
+        .name("control-loop".into())
+        .spawn(move || run(parts, &flag))?;
+    Ok(LoopHandle {
+        stop,
+        thread: Some(thread),
+    })
+}
+
+fn run(parts: LoopParts, stop: &AtomicBool) {
+    let LoopParts {
+        mut controller,
+        mut backends,
+        desk,
+        mut requests,
+        clock,
+        rate_hz,
+        snapshots,
+    } = parts;
+    let system = Arc::clone(controller.system());
+    let (n, m) = (system.n(), system.m());
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let mut next = Instant::now();
+    let mut stats = LoopStats {
+        rate_hz,
+        ..LoopStats::default()
+    };
+    let mut motion = MotionInfo::default();
+    let mut poses: Vec<Option<Stamped>> = vec![None; m];
+    let mut last_world_from_base: Vec<Option<Iso>> = vec![None; m];
+    tracing::info!(rate_hz, "control loop started");
+    while !stop.load(Ordering::Relaxed) {
+        let started = Instant::now();
+        let now = clock.now();
+        desk.set_tick(stats.ticks + 1);
+
+        let mut events = Vec::new();
+        let mut replies = Vec::new();
+        while let Ok(req) = requests.try_recv() {
+            if desk.is_operator(req.session) {
+                events.push(req.event);
+                replies.push(req.reply);
+            }
+            // Otherwise the reply is dropped: the session reports it as read-only.
+        }
+        for s in &mut backends.steppers {
+            s.advance(now);
+        }
+        backends.poses.poses(now, &mut poses);
+        let base_links: Vec<Link> = backends.bases.iter().map(|b| b.link(now)).collect();
+        let arm_links: Vec<Link> = backends.arms.iter().map(|a| a.link(now)).collect();
+        let mount_from_ee: Vec<Option<Stamped>> =
+            backends.arms.iter().map(|a| a.ee_pose()).collect();
+        let (operator, info) = desk.operator_input();
+        let input = TickInput {
+            time: now,
+            operator,
+            events,
+            bases: (0..m)
+                .map(|j| BaseFeedback {
+                    world_from_body: poses[j],
+                    link_ok: base_links[j].up,
+                })
+                .collect(),
+            arms: (0..n)
+                .map(|i| ArmFeedback {
+                    mount_from_ee: mount_from_ee[i],
+                    link_ok: arm_links[i].up,
+                })
+                .collect(),
+        };
+        let out = controller.step(&input);
+
+        for (b, v) in backends.bases.iter_mut().zip(&out.base_commands) {
+            b.set_velocity(now, *v);
+        }
+        for (a, t) in backends.arms.iter_mut().zip(&out.arm_targets) {
+            if let Some(t) = t {
+                a.set_target(now, t);
+            }
+        }
+        let truth = backends.sim.as_ref().and_then(|w| {
+            let mut w = w.lock();
+            w.set_grasp(out.object.as_ref().filter(|o| o.held).map(|o| o.grasp));
+            w.object().cloned()
+        });
+        for (reply, result) in replies.into_iter().zip(out.event_results.iter()) {
+            let _ = reply.send(result.clone());
+        }
+
+        let active = out.moving || out.base_commands.iter().any(|c| !c.is_zero());
+        if active != motion.active {
+            motion = MotionInfo {
+                active,
+                changed_tick: out.tick,
+            };
+        }
+        for (last, fresh) in last_world_from_base.iter_mut().zip(&out.world_from_base) {
+            if fresh.is_some() {
+                *last = *fresh;
+            }
+        }
+        stats.ticks += 1;
+        let elapsed = started.elapsed().as_secs_f64() * 1e3;
+        stats.last_tick_ms = elapsed;
+        stats.max_tick_ms = stats.max_tick_ms.max(elapsed);
+        let snapshot = Snapshot {
+            world_from_base: last_world_from_base.clone(),
+            mount_from_ee: mount_from_ee.iter().map(|s| s.map(|s| s.pose)).collect(),
+            odometry: backends.bases.iter().map(|b| b.odometry()).collect(),
+            localisation: backends.poses.link(now),
+            base_links,
+            arm_links,
+            truth,
+            operator: info,
+            motion: motion.clone(),
+            stats: stats.clone(),
+            object_axes: controller.object_axes(),
+            output: out,
+        };
+        snapshots.send_replace(Arc::new(snapshot));
+
+        next += period;
+        let after = Instant::now();
+        if after > next + period {
+            stats.overruns += 1;
+            next = after;
+        } else if next > after {
+            std::thread::sleep(next - after);
+        }
+    }
+    // Stop every base, a few times so a lossy transport gets it.
+    for _ in 0..5 {
+        let now = clock.now();
+        for b in &mut backends.bases {
+            b.set_velocity(now, BaseVelocity::ZERO);
+        }
+        std::thread::sleep(period);
+    }
+    tracing::info!(
+        ticks = stats.ticks,
+        overruns = stats.overruns,
+        "control loop stopped"
+    );
+}

@@ -1,0 +1,375 @@
+//! The operator's desk: who operates, their latest command, and the queue of their requests.
+//!
+//! Shared between the WebSocket sessions (many writers) and the control loop (one reader).
+//! The loop never waits on a client: it copies the latest command under a short lock and drains
+//! requests with `try_recv`. One operator at a time; a takeover tells the previous one and
+//! demotes them to observer. Every change of operator is stamped with the control tick at which
+//! it happened, so the stream shows how fast motion stopped.
+
+use crate::control::safety::{OperatorCommand, OperatorInput};
+use crate::control::{Event, EventError};
+use crate::protocol::{InputSource, ProtocolError};
+use serde::Serialize;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use tokio::sync::{mpsc, oneshot};
+
+/// A discrete request from the operator, with where to send its result.
+#[derive(Debug)]
+pub struct Request {
+    /// The requesting session (the loop refuses it if that session no longer operates).
+    pub session: u64,
+    /// What is asked.
+    pub event: Event,
+    /// Where the result goes.
+    pub reply: oneshot::Sender<Result<(), EventError>>,
+}
+
+/// Capacity of the request queue; beyond it requests are refused with `busy`.
+pub const REQUEST_QUEUE: usize = 64;
+
+/// What the stream says about the operator.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct OperatorInfo {
+    /// An operator is connected.
+    pub connected: bool,
+    /// Their session id.
+    pub session: Option<u64>,
+    /// Sequence number of the latest command of the active source.
+    pub command_seq: Option<u64>,
+    /// Control tick at which that command arrived.
+    pub command_tick: Option<u64>,
+    /// Control tick at which the operator last connected, left or changed.
+    pub changed_tick: u64,
+    /// The active input source.
+    pub source: InputSource,
+    /// A gamepad is plugged into the server machine.
+    pub server_gamepad: bool,
+}
+
+#[derive(Debug, Default)]
+struct State {
+    operator: Option<(u64, mpsc::Sender<String>)>,
+    browser: Option<(OperatorCommand, u64)>,
+    gamepad: Option<(OperatorCommand, u64)>,
+    changed_tick: u64,
+    source: InputSource,
+    server_gamepad: bool,
+}
+
+/// The desk (one per console).
+#[derive(Debug)]
+pub struct Desk {
+    state: Mutex<State>,
+    token: String,
+    tick: AtomicU64,
+    next_session: AtomicU64,
+    sessions: AtomicUsize,
+    requests: mpsc::Sender<Request>,
+}
+
+/// Why a claim for the operator role was refused.
+#[derive(Debug, PartialEq)]
+pub enum ClaimError {
+    /// Wrong token.
+    Unauthorized,
+    /// Someone operates and no takeover was asked.
+    Busy,
+}
+
+impl Desk {
+    /// A desk with the operator token; returns the receiving end of the request queue for the loop.
+    pub fn new(token: String) -> (Desk, mpsc::Receiver<Request>) {
+        let (tx, rx) = mpsc::channel(REQUEST_QUEUE);
+        (
+            Desk {
+                state: Mutex::new(State::default()),
+                token,
+                tick: AtomicU64::new(0),
+                next_session: AtomicU64::new(1),
+                sessions: AtomicUsize::new(0),
+                requests: tx,
+            },
+            rx,
+        )
+    }
+
+    fn state(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// A new session id.
+    pub fn new_session(&self) -> u64 {
+        self.next_session.fetch_add(1, Ordering::Relaxed)
+    }
+
+    /// The control tick now (set by the loop).
+    pub fn tick(&self) -> u64 {
+        self.tick.load(Ordering::Relaxed)
+    }
+
+    /// Called by the loop at the start of each tick.
+    pub fn set_tick(&self, tick: u64) {
+        self.tick.store(tick, Ordering::Relaxed);
+    }
+
+    /// Checks a token (constant time in the token's length).
+    pub fn token_ok(&self, token: &str) -> bool {
+        let (a, b) = (self.token.as_bytes(), token.as_bytes());
+        a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+    }
+
+    /// Gives session `session` the operator role. With `takeover`, the current operator is told
+    /// (a `role` message on `notify` of theirs) and demoted.
+    pub fn claim(
+        &self,
+        session: u64,
+        token: &str,
+        takeover: bool,
+        notify: mpsc::Sender<String>,
+    ) -> Result<(), ClaimError> {
+        if !self.token_ok(token) {
+            return Err(ClaimError::Unauthorized);
+        }
+        let mut st = self.state();
+        if let Some((current, old_notify)) = &st.operator {
+            if *current == session {
+                return Ok(());
+            }
+            if !takeover {
+                return Err(ClaimError::Busy);
+            }
+            let msg = serde_json::json!({
+                "type": "role", "role": "observer", "reason": "taken_over",
+                "message": "another operator took over; you are now an observer"
+            });
+            // If their queue is full they will still see the role in the next state.
+            let _ = old_notify.try_send(msg.to_string());
+        }
+        st.operator = Some((session, notify));
+        st.browser = None;
+        st.changed_tick = self.tick();
+        Ok(())
+    }
+
+    /// Ends session `session`'s operator role, if it has it (release or disconnect).
+    pub fn release(&self, session: u64) {
+        let mut st = self.state();
+        if st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+            st.operator = None;
+            st.browser = None;
+            st.changed_tick = self.tick();
+        }
+    }
+
+    /// True when `session` operates.
+    pub fn is_operator(&self, session: u64) -> bool {
+        self.state()
+            .operator
+            .as_ref()
+            .is_some_and(|(s, _)| *s == session)
+    }
+
+    /// Stores a browser command of `session`, received at controller time `now`.
+    pub fn browser_command(
+        &self,
+        session: u64,
+        seq: u64,
+        axes: [f64; 6],
+        deadman: bool,
+        now: f64,
+    ) -> Result<(), ProtocolError> {
+        let mut st = self.state();
+        if !st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+            return Err(ProtocolError::new(
+                "read_only",
+                "you are an observer: only the operator sends commands",
+            ));
+        }
+        if st.source != InputSource::Browser {
+            return Err(ProtocolError::new(
+                "source_inactive",
+                "the server's gamepad drives now; choose the browser as input source to drive from here",
+            ));
+        }
+        let tick = self.tick();
+        st.browser = Some((
+            OperatorCommand {
+                seq,
+                axes,
+                deadman,
+                received: now,
+            },
+            tick,
+        ));
+        Ok(())
+    }
+
+    /// Stores a command from the server machine's gamepad (ignored unless it is the active source).
+    pub fn gamepad_command(&self, command: OperatorCommand) {
+        let tick = self.tick();
+        self.state().gamepad = Some((command, tick));
+    }
+
+    /// Records whether a gamepad is plugged into the server machine.
+    pub fn set_server_gamepad(&self, present: bool) {
+        let mut st = self.state();
+        st.server_gamepad = present;
+        if !present {
+            st.gamepad = None;
+        }
+    }
+
+    /// Chooses the active input source (operator only).
+    pub fn set_source(&self, session: u64, source: InputSource) -> Result<(), ProtocolError> {
+        let mut st = self.state();
+        if !st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+            return Err(ProtocolError::new(
+                "read_only",
+                "you are an observer: only the operator chooses the input",
+            ));
+        }
+        if source == InputSource::ServerGamepad && !st.server_gamepad {
+            return Err(ProtocolError::new(
+                "no_gamepad",
+                "no gamepad is plugged into the server machine",
+            ));
+        }
+        if st.source != source {
+            st.source = source;
+            // A switch never carries an old command over: the new source starts from nothing.
+            st.browser = None;
+            st.gamepad = None;
+            st.changed_tick = self.tick();
+        }
+        Ok(())
+    }
+
+    /// What the loop reads each tick: the operator session and the active source's command.
+    pub fn operator_input(&self) -> (OperatorInput, OperatorInfo) {
+        let st = self.state();
+        let session = st.operator.as_ref().map(|(s, _)| *s);
+        let active = match st.source {
+            InputSource::Browser => st.browser,
+            InputSource::ServerGamepad => st.gamepad,
+        };
+        let input = OperatorInput {
+            // A source switch counts as a new session for the re-arm rule.
+            session: session.map(|s| s * 2 + u64::from(st.source == InputSource::ServerGamepad)),
+            command: active.map(|(c, _)| c),
+        };
+        let info = OperatorInfo {
+            connected: session.is_some(),
+            session,
+            command_seq: active.map(|(c, _)| c.seq),
+            command_tick: active.map(|(_, t)| t),
+            changed_tick: st.changed_tick,
+            source: st.source,
+            server_gamepad: st.server_gamepad,
+        };
+        (input, info)
+    }
+
+    /// Queues a request of `session` for the loop; the result arrives on the returned channel.
+    pub fn request(
+        &self,
+        session: u64,
+        event: Event,
+    ) -> Result<oneshot::Receiver<Result<(), EventError>>, ProtocolError> {
+        if !self.is_operator(session) {
+            return Err(ProtocolError::new(
+                "read_only",
+                "you are an observer: only the operator changes the mode or safety state",
+            ));
+        }
+        let (reply, rx) = oneshot::channel();
+        self.requests
+            .try_send(Request {
+                session,
+                event,
+                reply,
+            })
+            .map_err(|_| ProtocolError::new("busy", "too many requests in flight; try again"))?;
+        Ok(rx)
+    }
+
+    /// Counts a connection in (`true`) or out.
+    pub fn session_open(&self, open: bool) {
+        if open {
+            self.sessions.fetch_add(1, Ordering::Relaxed);
+        } else {
+            self.sessions.fetch_sub(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Number of connections that do not operate.
+    pub fn observers(&self) -> usize {
+        let operating = usize::from(self.state().operator.is_some());
+        self.sessions
+            .load(Ordering::Relaxed)
+            .saturating_sub(operating)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_operator_takeover_and_read_only() {
+        let (desk, _rx) = Desk::new("secret".into());
+        let (tx1, mut rx1) = mpsc::channel(4);
+        let (tx2, _rx2) = mpsc::channel(4);
+        assert_eq!(
+            desk.claim(1, "wrong", false, tx1.clone()),
+            Err(ClaimError::Unauthorized)
+        );
+        assert_eq!(desk.claim(1, "secret", false, tx1), Ok(()));
+        assert_eq!(
+            desk.claim(2, "secret", false, tx2.clone()),
+            Err(ClaimError::Busy)
+        );
+        assert_eq!(
+            desk.browser_command(2, 1, [0.0; 6], true, 0.0)
+                .map_err(|e| e.code),
+            Err("read_only")
+        );
+        assert_eq!(desk.claim(2, "secret", true, tx2), Ok(()));
+        assert!(rx1.try_recv().expect("told").contains("taken_over"));
+        assert!(!desk.is_operator(1) && desk.is_operator(2));
+        desk.browser_command(2, 7, [0.1; 6], true, 1.0)
+            .expect("operator");
+        let (input, info) = desk.operator_input();
+        assert_eq!(info.command_seq, Some(7));
+        assert!(input.command.is_some_and(|c| c.deadman));
+        desk.release(2);
+        let (input, info) = desk.operator_input();
+        assert!(!info.connected && input.session.is_none() && input.command.is_none());
+    }
+
+    #[test]
+    fn switching_source_drops_old_commands() {
+        let (desk, _rx) = Desk::new("t".into());
+        let (tx, _r) = mpsc::channel(4);
+        desk.claim(1, "t", false, tx).expect("claim");
+        desk.browser_command(1, 1, [0.5; 6], true, 0.0)
+            .expect("cmd");
+        assert_eq!(
+            desk.set_source(1, InputSource::ServerGamepad)
+                .map_err(|e| e.code),
+            Err("no_gamepad")
+        );
+        desk.set_server_gamepad(true);
+        desk.set_source(1, InputSource::ServerGamepad)
+            .expect("switch");
+        assert!(
+            desk.operator_input().0.command.is_none(),
+            "no command carried over"
+        );
+        assert_eq!(
+            desk.browser_command(1, 2, [0.0; 6], false, 0.0)
+                .map_err(|e| e.code),
+            Err("source_inactive")
+        );
+    }
+}

@@ -1,0 +1,303 @@
+//! One WebSocket connection: role negotiation, the read loop with its limits, the write loop.
+//!
+//! `GET /ws?role=observer`, or `?role=operator&token=TOKEN[&takeover=1]`. The first frame is
+//! always `hello` with the role granted. A refused operator request gets an `error` frame
+//! (`unauthorized`, `operator_busy`) and the connection stays open as an observer, which can
+//! `claim` the role later. Reads are size- and rate-limited; every refused message gets an
+//! `error` frame and changes nothing. Writes come from the shared state stream (a bounded
+//! queue per client that drops the oldest state) and a small queue of direct replies; a client
+//! that does not take a write within [`WRITE_TIMEOUT`] is disconnected.
+
+use super::App;
+use crate::control::Event;
+use crate::protocol::{ClientMessage, ProtocolError, error_json, parse};
+use crate::runtime::desk::ClaimError;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Query, State};
+use axum::response::Response;
+use futures_util::{SinkExt, StreamExt};
+use serde::Deserialize;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc};
+
+/// A client that cannot take a frame for this long is dropped.
+pub const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Transport limit: a frame larger than this closes the connection (the protocol limit,
+/// `server.max_message_bytes`, is enforced with an error frame below it).
+pub const TRANSPORT_LIMIT: usize = 1 << 20;
+/// Server pings keep idle connections alive and detect dead ones.
+const PING_EVERY: Duration = Duration::from_secs(5);
+
+/// Query parameters of `/ws`.
+#[derive(Debug, Deserialize)]
+pub struct WsQuery {
+    role: Option<String>,
+    token: Option<String>,
+    takeover: Option<String>,
+}
+
+/// `GET /ws`.
+pub async fn upgrade(
+    ws: WebSocketUpgrade,
+    Query(q): Query<WsQuery>,
+    State(app): State<Arc<App>>,
+) -> Response {
+    ws.max_message_size(TRANSPORT_LIMIT)
+        .max_frame_size(TRANSPORT_LIMIT)
+        .on_upgrade(move |socket| run(socket, q, app))
+}
+
+fn role_json(role: &str, reason: &str) -> String {
+    serde_json::json!({"type": "role", "role": role, "reason": reason}).to_string()
+}
+
+fn claim_error(e: ClaimError) -> ProtocolError {
+    match e {
+        ClaimError::Unauthorized => {
+            ProtocolError::new("unauthorized", "wrong operator token: you are an observer")
+        }
+        ClaimError::Busy => ProtocolError::new(
+            "operator_busy",
+            "someone else operates: you are an observer (ask with takeover to take the role)",
+        ),
+    }
+}
+
+/// A token bucket: `rate` messages per second, bursts up to `rate`.
+struct Bucket {
+    rate: f64,
+    tokens: f64,
+    at: Instant,
+    warned: Option<Instant>,
+}
+
+impl Bucket {
+    fn take(&mut self) -> bool {
+        let now = Instant::now();
+        self.tokens =
+            (self.tokens + now.duration_since(self.at).as_secs_f64() * self.rate).min(self.rate);
+        self.at = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
+    let desk = Arc::clone(&app.desk);
+    let id = desk.new_session();
+    desk.session_open(true);
+    let (direct_tx, direct_rx) = mpsc::channel::<String>(64);
+    let mut first = Vec::new();
+    let mut role = "observer";
+    match q.role.as_deref() {
+        None | Some("observer") => {}
+        Some("operator") => {
+            let takeover = matches!(q.takeover.as_deref(), Some("1" | "true" | "yes"));
+            match desk.claim(
+                id,
+                q.token.as_deref().unwrap_or(""),
+                takeover,
+                direct_tx.clone(),
+            ) {
+                Ok(()) => role = "operator",
+                Err(e) => first.push(claim_error(e).to_json()),
+            }
+        }
+        Some(other) => first.push(error_json(
+            "bad_message",
+            &format!(
+                "unknown role `{}`: use role=observer or role=operator&token=…",
+                other.chars().take(32).collect::<String>()
+            ),
+        )),
+    }
+    let mut hello = app.hello.clone();
+    hello["role"] = serde_json::Value::from(role);
+    hello["session"] = serde_json::Value::from(id);
+    let mut messages = vec![hello.to_string()];
+    messages.extend(first);
+    messages.push(app.latest.borrow().to_string());
+    tracing::info!(session = id, role, "client connected");
+
+    let (sink, stream) = socket.split();
+    let states = app.states.subscribe();
+    let writer = tokio::spawn(write_loop(sink, messages, states, direct_rx));
+    read_loop(stream, id, &app, direct_tx).await;
+    writer.abort();
+    desk.release(id);
+    desk.session_open(false);
+    tracing::info!(session = id, "client disconnected");
+}
+
+async fn write_loop(
+    mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
+    first: Vec<String>,
+    mut states: broadcast::Receiver<Arc<str>>,
+    mut direct: mpsc::Receiver<String>,
+) {
+    async fn send(
+        sink: &mut futures_util::stream::SplitSink<WebSocket, Message>,
+        m: Message,
+    ) -> bool {
+        matches!(
+            tokio::time::timeout(WRITE_TIMEOUT, sink.send(m)).await,
+            Ok(Ok(()))
+        )
+    }
+    for m in first {
+        if !send(&mut sink, Message::Text(m.into())).await {
+            return;
+        }
+    }
+    let mut ping = tokio::time::interval(PING_EVERY);
+    ping.tick().await;
+    loop {
+        let msg = tokio::select! {
+            biased;
+            d = direct.recv() => match d {
+                Some(text) => Message::Text(text.into()),
+                None => return,
+            },
+            s = states.recv() => match s {
+                Ok(text) => Message::Text(text.to_string().into()),
+                Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                Err(broadcast::error::RecvError::Closed) => return,
+            },
+            _ = ping.tick() => Message::Ping(Vec::new().into()),
+        };
+        if !send(&mut sink, msg).await {
+            let _ = sink.close().await;
+            return;
+        }
+    }
+}
+
+async fn read_loop(
+    mut stream: futures_util::stream::SplitStream<WebSocket>,
+    id: u64,
+    app: &Arc<App>,
+    direct: mpsc::Sender<String>,
+) {
+    let limit = app.config.max_message_bytes;
+    let mut bucket = Bucket {
+        rate: f64::from(app.config.max_messages_per_s),
+        tokens: f64::from(app.config.max_messages_per_s),
+        at: Instant::now(),
+        warned: None,
+    };
+    let reply = |text: String| {
+        // A client that does not read its replies loses them, not the server its time.
+        let _ = direct.try_send(text);
+    };
+    while let Some(frame) = stream.next().await {
+        let text = match frame {
+            Ok(Message::Text(t)) => t,
+            Ok(Message::Binary(_)) => {
+                reply(error_json(
+                    "bad_message",
+                    "binary frames are not part of the protocol: send JSON text",
+                ));
+                continue;
+            }
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(Message::Ping(_) | Message::Pong(_)) => continue,
+        };
+        if !bucket.take() {
+            let now = Instant::now();
+            if bucket
+                .warned
+                .is_none_or(|w| now.duration_since(w) > Duration::from_secs(1))
+            {
+                bucket.warned = Some(now);
+                reply(error_json(
+                    "rate_limited",
+                    &format!(
+                        "more than {} messages per second: messages are being dropped",
+                        bucket.rate
+                    ),
+                ));
+            }
+            continue;
+        }
+        if text.len() > limit {
+            reply(error_json(
+                "too_large",
+                &format!("message of {} bytes; the limit is {limit}", text.len()),
+            ));
+            continue;
+        }
+        if let Err(e) = handle(text.as_str(), id, app, &direct) {
+            reply(e.to_json());
+        }
+    }
+}
+
+fn handle(
+    text: &str,
+    id: u64,
+    app: &Arc<App>,
+    direct: &mpsc::Sender<String>,
+) -> Result<(), ProtocolError> {
+    let desk = &app.desk;
+    let msg = parse(text)?;
+    if msg.needs_operator() && !desk.is_operator(id) {
+        return Err(ProtocolError::new(
+            "read_only",
+            "you are an observer: commands are refused (claim the operator role with the token)",
+        ));
+    }
+    let event = match msg {
+        ClientMessage::Command { seq, axes, deadman } => {
+            return desk.browser_command(id, seq, axes, deadman, app.clock.now());
+        }
+        ClientMessage::Ping { t } => {
+            let pong = serde_json::json!({"type": "pong", "t": t, "server_time": app.clock.now()});
+            let _ = direct.try_send(pong.to_string());
+            return Ok(());
+        }
+        ClientMessage::Claim { token, takeover } => {
+            desk.claim(id, &token, takeover, direct.clone())
+                .map_err(claim_error)?;
+            let _ = direct.try_send(role_json("operator", "claimed"));
+            return Ok(());
+        }
+        ClientMessage::Release => {
+            desk.release(id);
+            let _ = direct.try_send(role_json("observer", "released"));
+            return Ok(());
+        }
+        ClientMessage::InputSource { source } => return desk.set_source(id, source),
+        ClientMessage::CycleGroup => Event::CycleGroup,
+        ClientMessage::CycleTarget => Event::CycleTarget,
+        ClientMessage::Select { group, targets } => Event::Select { group, targets },
+        ClientMessage::Estop => Event::Estop,
+        ClientMessage::Reset => Event::Reset,
+        ClientMessage::Options {
+            translation_axes,
+            rotation_axes,
+        } => Event::Frames {
+            translation: translation_axes,
+            rotation: rotation_axes,
+        },
+    };
+    let result = desk.request(id, event)?;
+    let direct = direct.clone();
+    tokio::spawn(async move {
+        let text = match tokio::time::timeout(Duration::from_secs(2), result).await {
+            Ok(Ok(Ok(()))) => return,
+            Ok(Ok(Err(e))) => error_json(e.code(), &e.to_string()),
+            Ok(Err(_)) => error_json(
+                "read_only",
+                "you no longer operate: the request was dropped",
+            ),
+            Err(_) => error_json("busy", "the control loop did not answer in time"),
+        };
+        let _ = direct.try_send(text);
+    });
+    Ok(())
+}
