@@ -7,7 +7,11 @@
 //! ([`RosBase`], [`RosArm`]) plus, with `[localisation] source = "ros"`, a [`RosPoses`] source
 //! built from the pose topics of every base's unit.
 
+pub mod connection;
 pub mod protocol;
+pub mod robot;
+
+pub use robot::{RosArm, RosBase, RosPoses, RosRobot};
 
 use crate::config::UnitConfig;
 use serde::Deserialize;
