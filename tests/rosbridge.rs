@@ -1,0 +1,1084 @@
+//! The rosbridge robot adapter against a test peer that speaks rosbridge v2 as the real server
+//! does: a WebSocket server on 127.0.0.1 that takes advertise/subscribe/publish ops, publishes
+//! feedback on subscribed topics, sends no status frames (like the ROS 1 bridge), silently drops
+//! what a bridge of its ROS version would drop (unknown type names, publish before advertise),
+//! and records everything it received. It can be killed and restarted on the same port.
+//!
+//! Tests wait for conditions with generous limits and never assert exact durations.
+
+use coop_teleop::backend::{Clock, Manipulator, MobileBase, PoseSource};
+use coop_teleop::control::safety::{OperatorCommand, OperatorInput};
+use coop_teleop::control::{ArmFeedback, Controller, Event, TickInput};
+use coop_teleop::geometry::{BaseVelocity, Iso, rotation_rpy};
+use coop_teleop::ros::{RobotParts, RosBase, RosPoses, RosRobot, RosbridgeConfig};
+use coop_teleop::system::System;
+use futures_util::{SinkExt, StreamExt};
+use nalgebra::Translation3;
+use serde_json::{Value, json};
+use std::collections::{HashMap, HashSet};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::runtime::Runtime;
+use tokio::task::JoinHandle;
+use tokio_tungstenite::tungstenite::Message;
+
+const LIMIT: Duration = Duration::from_secs(5);
+const TICK: Duration = Duration::from_millis(10);
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Flavour {
+    Ros1,
+    Ros2,
+}
+
+impl Flavour {
+    fn version(self) -> u8 {
+        match self {
+            Flavour::Ros1 => 1,
+            Flavour::Ros2 => 2,
+        }
+    }
+
+    /// The type names this bridge resolves; anything else is dropped silently.
+    fn knows(self, ty: &str) -> bool {
+        let known: &[&str] = match self {
+            Flavour::Ros1 => &[
+                "geometry_msgs/Twist",
+                "geometry_msgs/PoseStamped",
+                "nav_msgs/Odometry",
+            ],
+            Flavour::Ros2 => &[
+                "geometry_msgs/msg/Twist",
+                "geometry_msgs/msg/PoseStamped",
+                "nav_msgs/msg/Odometry",
+            ],
+        };
+        known.contains(&ty)
+    }
+}
+
+/// One op the peer received.
+#[derive(Clone, Debug)]
+struct Rec {
+    session: usize,
+    op: Value,
+    /// A real bridge of this flavour would have acted on it.
+    delivered: bool,
+}
+
+#[derive(Default)]
+struct PeerState {
+    log: Vec<Rec>,
+    sessions: usize,
+    /// Raw JSON text of the message published to subscribers of each topic.
+    feedback: HashMap<String, String>,
+    /// Client topic -> topic on which what the client publishes is echoed (an ideal arm).
+    echo: HashMap<String, String>,
+}
+
+struct Peer {
+    addr: SocketAddr,
+    flavour: Flavour,
+    state: Arc<Mutex<PeerState>>,
+    publishing: Arc<AtomicBool>,
+    tasks: Arc<Mutex<Vec<JoinHandle<()>>>>,
+}
+
+impl Peer {
+    fn start(rt: &Runtime, flavour: Flavour) -> Peer {
+        let peer = Peer {
+            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
+            flavour,
+            state: Arc::default(),
+            publishing: Arc::new(AtomicBool::new(true)),
+            tasks: Arc::default(),
+        };
+        peer.listen(rt)
+    }
+
+    fn listen(mut self, rt: &Runtime) -> Peer {
+        let listener = rt
+            .block_on(async {
+                let socket = tokio::net::TcpSocket::new_v4()?;
+                socket.set_reuseaddr(true)?;
+                socket.bind(self.addr)?;
+                socket.listen(16)
+            })
+            .expect("peer listens");
+        self.addr = listener.local_addr().expect("address");
+        let (flavour, state, publishing, tasks) = (
+            self.flavour,
+            Arc::clone(&self.state),
+            Arc::clone(&self.publishing),
+            Arc::clone(&self.tasks),
+        );
+        let accept = rt.spawn(async move {
+            while let Ok((tcp, _)) = listener.accept().await {
+                let session = {
+                    let mut s = state.lock().expect("peer state");
+                    s.sessions += 1;
+                    s.sessions
+                };
+                let conn = tokio::spawn(serve(
+                    tcp,
+                    session,
+                    flavour,
+                    Arc::clone(&state),
+                    Arc::clone(&publishing),
+                ));
+                tasks.lock().expect("tasks").push(conn);
+            }
+        });
+        self.tasks.lock().expect("tasks").push(accept);
+        self
+    }
+
+    fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+
+    /// Drops the listener and every connection, as when the bridge process dies.
+    fn kill(&self) {
+        for t in self.tasks.lock().expect("tasks").drain(..) {
+            t.abort();
+        }
+    }
+
+    /// Starts again on the same port.
+    fn restart(self, rt: &Runtime) -> Peer {
+        self.listen(rt)
+    }
+
+    fn set_feedback(&self, topic: &str, msg: impl Into<String>) {
+        let mut s = self.state.lock().expect("peer state");
+        s.feedback.insert(topic.to_string(), msg.into());
+    }
+
+    fn echo(&self, from: &str, to: &str) {
+        let mut s = self.state.lock().expect("peer state");
+        s.echo.insert(from.to_string(), to.to_string());
+    }
+
+    fn set_publishing(&self, on: bool) {
+        self.publishing.store(on, Ordering::SeqCst);
+    }
+
+    fn log(&self) -> Vec<Rec> {
+        self.state.lock().expect("peer state").log.clone()
+    }
+
+    fn sessions(&self) -> usize {
+        self.state.lock().expect("peer state").sessions
+    }
+
+    /// Messages published by the client on `topic` in `session` (delivered or not).
+    fn published(&self, session: usize, topic: &str) -> Vec<Rec> {
+        self.log()
+            .into_iter()
+            .filter(|r| r.session == session && r.op["op"] == "publish" && r.op["topic"] == topic)
+            .collect()
+    }
+}
+
+async fn serve(
+    tcp: tokio::net::TcpStream,
+    session: usize,
+    flavour: Flavour,
+    state: Arc<Mutex<PeerState>>,
+    publishing: Arc<AtomicBool>,
+) {
+    let Ok(ws) = tokio_tungstenite::accept_async(tcp).await else {
+        return;
+    };
+    let (mut tx, mut rx) = ws.split();
+    let mut advertised: HashSet<String> = HashSet::new();
+    let mut subscribed: HashSet<String> = HashSet::new();
+    let mut tick = tokio::time::interval(TICK);
+    loop {
+        tokio::select! {
+            frame = rx.next() => {
+                let text = match frame {
+                    Some(Ok(Message::Text(t))) => t,
+                    Some(Ok(_)) => continue,
+                    _ => return,
+                };
+                let op: Value = serde_json::from_str(text.as_str()).unwrap_or(Value::Null);
+                let topic = op["topic"].as_str().unwrap_or_default().to_string();
+                let ty = op["type"].as_str().unwrap_or_default();
+                let delivered = match op["op"].as_str() {
+                    Some("advertise") if flavour.knows(ty) => {
+                        advertised.insert(topic.clone());
+                        true
+                    }
+                    Some("subscribe") if flavour.knows(ty) => {
+                        subscribed.insert(topic.clone());
+                        true
+                    }
+                    Some("unadvertise") => advertised.remove(&topic),
+                    Some("unsubscribe") => subscribed.remove(&topic),
+                    Some("publish") => advertised.contains(&topic) && op["msg"].is_object(),
+                    _ => false,
+                };
+                let mut s = state.lock().expect("peer state");
+                if delivered && op["op"] == "publish" {
+                    if let Some(to) = s.echo.get(&topic).cloned() {
+                        s.feedback.insert(to, op["msg"].to_string());
+                    }
+                }
+                s.log.push(Rec { session, op, delivered });
+            }
+            _ = tick.tick() => {
+                if !publishing.load(Ordering::SeqCst) {
+                    continue;
+                }
+                let frames: Vec<String> = {
+                    let s = state.lock().expect("peer state");
+                    subscribed
+                        .iter()
+                        .filter_map(|t| {
+                            let msg = s.feedback.get(t)?;
+                            Some(format!(r#"{{"op":"publish","topic":{},"msg":{msg}}}"#, json!(t)))
+                        })
+                        .collect()
+                };
+                for f in frames {
+                    if tx.send(Message::text(f)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Polls `cond` every few ms until it holds or `limit` passes.
+fn wait_until(limit: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(TICK);
+    }
+    cond()
+}
+
+/// A control loop: calls `tick` every 10 ms until `cond` holds or `limit` passes.
+fn drive(limit: Duration, mut tick: impl FnMut(), mut cond: impl FnMut() -> bool) -> bool {
+    wait_until(limit, || {
+        tick();
+        cond()
+    })
+}
+
+fn section(text: &str) -> RosbridgeConfig {
+    toml::from_str(text).expect("valid rosbridge section")
+}
+
+const BOTH: RobotParts = RobotParts {
+    base: true,
+    arm: true,
+};
+
+fn target() -> Iso {
+    Iso::from_parts(
+        Translation3::new(0.45, -0.05, 0.3),
+        rotation_rpy(0.0, 0.3, 0.2),
+    )
+}
+
+fn pose_json(flavour: Flavour, frame: &str, p: [f64; 3], q: [f64; 4]) -> String {
+    let stamp = match flavour {
+        Flavour::Ros1 => json!({"secs": 1, "nsecs": 0}),
+        Flavour::Ros2 => json!({"sec": 1, "nanosec": 0}),
+    };
+    json!({
+        "header": {"stamp": stamp, "frame_id": frame},
+        "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
+                 "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
+    })
+    .to_string()
+}
+
+fn first_index(log: &[Rec], session: usize, op: &str, topic: &str) -> Option<usize> {
+    log.iter()
+        .position(|r| r.session == session && r.op["op"] == op && r.op["topic"] == topic)
+}
+
+fn check_commands(flavour: Flavour) {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, flavour);
+    let mount = match flavour {
+        Flavour::Ros1 => String::new(),
+        Flavour::Ros2 => "mount_frame = \"jaco_link_base\"".into(),
+    };
+    let config = section(&format!(
+        r#"
+url = "{}"
+ros_version = {}
+cmd_vel_topic = "/husky/cmd_vel"
+ee_target_topic = "/husky/ee_target"
+ee_pose_topic = "/husky/ee_pose"
+throttle_ms = 10
+publish_rate_hz = 50
+{mount}
+"#,
+        peer.url(),
+        flavour.version()
+    ));
+    let clock = Clock::start();
+    let mut robot =
+        RosRobot::connect(rt.handle(), clock, "husky", BOTH, &config, 250.0).expect("valid");
+    let mut base = robot.take_base().expect("base");
+    let mut arm = robot.take_arm().expect("arm");
+    assert!(robot.take_base().is_none() && robot.take_arm().is_none());
+    let v = BaseVelocity {
+        forward: 0.3,
+        lateral: 0.1,
+        yaw_rate: -0.2,
+    };
+    let got = drive(
+        LIMIT,
+        || {
+            base.set_velocity(clock.now(), v);
+            arm.set_target(clock.now(), &target());
+        },
+        || {
+            peer.published(1, "/husky/cmd_vel").len() >= 5
+                && peer.published(1, "/husky/ee_target").len() >= 5
+        },
+    );
+    assert!(got, "commands arrive: {:?}", peer.log());
+    let log = peer.log();
+    assert!(
+        log.iter()
+            .all(|r| r.op["id"].as_str().is_some_and(|i| !i.is_empty())),
+        "every op has an id"
+    );
+
+    let (twist, pose, feedback) = match flavour {
+        Flavour::Ros1 => (
+            "geometry_msgs/Twist",
+            "geometry_msgs/PoseStamped",
+            "geometry_msgs/PoseStamped",
+        ),
+        Flavour::Ros2 => (
+            "geometry_msgs/msg/Twist",
+            "geometry_msgs/msg/PoseStamped",
+            "geometry_msgs/msg/PoseStamped",
+        ),
+    };
+    for (topic, ty) in [("/husky/cmd_vel", twist), ("/husky/ee_target", pose)] {
+        let adv = first_index(&log, 1, "advertise", topic).expect("advertised");
+        let publ = first_index(&log, 1, "publish", topic).expect("published");
+        assert!(adv < publ, "advertise before publish on {topic}");
+        assert_eq!(log[adv].op["type"], ty);
+    }
+    let sub = first_index(&log, 1, "subscribe", "/husky/ee_pose").expect("subscribed");
+    assert_eq!(log[sub].op["type"], feedback);
+    assert_eq!(log[sub].op["throttle_rate"], 10);
+    assert_eq!(log[sub].op["queue_length"], 1);
+    assert!(
+        log.iter()
+            .filter(|r| r.op["op"] == "publish")
+            .all(|r| r.delivered),
+        "a {flavour:?} bridge acts on every publish"
+    );
+
+    let t = &peer.published(1, "/husky/cmd_vel")[0].op["msg"];
+    assert_eq!(
+        *t,
+        json!({"linear": {"x": 0.3, "y": 0.1, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": -0.2}})
+    );
+    let msg = &peer.published(1, "/husky/ee_target")[0].op["msg"];
+    let header = &msg["header"];
+    let stamp = header["stamp"].as_object().expect("stamp object");
+    let (secs_key, nsecs_key, frame) = match flavour {
+        Flavour::Ros1 => ("secs", "nsecs", "husky_arm_mount"),
+        Flavour::Ros2 => ("sec", "nanosec", "jaco_link_base"),
+    };
+    let mut keys: Vec<&str> = stamp.keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    let mut want = vec![secs_key, nsecs_key];
+    want.sort_unstable();
+    assert_eq!(keys, want, "stamp fields of {flavour:?}");
+    let wall = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .expect("clock")
+        .as_secs();
+    let secs = stamp[secs_key].as_u64().expect("integer seconds");
+    assert!(
+        secs.abs_diff(wall) < 60,
+        "stamp {secs} is wall-clock time ({wall})"
+    );
+    assert!(stamp[nsecs_key].as_u64().expect("integer nanoseconds") < 1_000_000_000);
+    assert_eq!(header["frame_id"], frame);
+    assert_eq!(header.get("seq").is_some(), flavour == Flavour::Ros1);
+    let p = &msg["pose"]["position"];
+    let want = target();
+    for (k, w) in ["x", "y", "z"].iter().zip(want.translation.vector.iter()) {
+        assert!((p[*k].as_f64().expect("number") - w).abs() < 1e-12);
+    }
+    let o = &msg["pose"]["orientation"];
+    let q = want.rotation.coords;
+    let dot: f64 = ["x", "y", "z", "w"]
+        .iter()
+        .zip(q.iter())
+        .map(|(k, c)| o[*k].as_f64().expect("number") * c)
+        .sum();
+    assert!(
+        (dot.abs() - 1.0).abs() < 1e-12,
+        "orientation {o} is the target's"
+    );
+}
+
+#[test]
+fn ros1_commands_types_stamps_and_frames() {
+    check_commands(Flavour::Ros1);
+}
+
+#[test]
+fn ros2_commands_types_stamps_and_frames() {
+    check_commands(Flavour::Ros2);
+}
+
+/// A base-only unit "dingo" on a fresh peer; fields drop in order: halves, robot, peer, runtime.
+struct BaseRig {
+    base: RosBase,
+    robot: RosRobot,
+    peer: Peer,
+    clock: Clock,
+    rt: Runtime,
+}
+
+fn base_rig(flavour: Flavour, extra: &str) -> BaseRig {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, flavour);
+    let config = section(&format!(
+        "url = \"{}\"\nros_version = {}\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.4\n{extra}",
+        peer.url(),
+        flavour.version()
+    ));
+    let clock = Clock::start();
+    let mut robot =
+        RosRobot::connect(rt.handle(), clock, "dingo", BASE, &config, 250.0).expect("valid");
+    let base = robot.take_base().expect("base");
+    BaseRig {
+        base,
+        robot,
+        peer,
+        clock,
+        rt,
+    }
+}
+
+const BASE: RobotParts = RobotParts {
+    base: true,
+    arm: false,
+};
+
+fn forward_of(r: &Rec) -> f64 {
+    r.op["msg"]["linear"]["x"].as_f64().expect("twist")
+}
+
+#[test]
+fn publishes_the_latest_command_at_the_publish_rate() {
+    let BaseRig {
+        mut base,
+        robot,
+        peer,
+        clock,
+        rt: _rt,
+    } = base_rig(Flavour::Ros1, "publish_rate_hz = 40");
+    assert!(wait_until(LIMIT, || robot.link(clock.now()).up), "connects");
+    // The loop calls at about 200 Hz with an increasing speed for a second and a half.
+    let start = Instant::now();
+    let mut k = 0u32;
+    while start.elapsed() < Duration::from_millis(1500) {
+        k += 1;
+        let forward = f64::from(k) * 1e-3;
+        base.set_velocity(
+            clock.now(),
+            BaseVelocity {
+                forward,
+                ..BaseVelocity::ZERO
+            },
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let twists = peer.published(1, "/cmd_vel");
+    let rate = twists.len() as f64 / elapsed;
+    assert!(
+        (12.0..=60.0).contains(&rate),
+        "{} twists in {elapsed:.2} s: {rate:.1} Hz, want about 40",
+        twists.len()
+    );
+    // Only the latest value goes out: never an older one after a newer one.
+    let speeds: Vec<f64> = twists.iter().map(forward_of).collect();
+    assert!(speeds.windows(2).all(|w| w[0] <= w[1]), "{speeds:?}");
+    assert!(speeds.iter().all(|s| *s > 0.0));
+    // The loop stops calling: one zero Twist, then silence.
+    assert!(
+        wait_until(LIMIT, || peer
+            .published(1, "/cmd_vel")
+            .last()
+            .is_some_and(|r| forward_of(r) == 0.0)),
+        "a stale command is followed by a stop"
+    );
+    let n = peer.published(1, "/cmd_vel").len();
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        peer.published(1, "/cmd_vel").len(),
+        n,
+        "nothing is published without a fresh command"
+    );
+}
+
+#[test]
+fn reconnects_readvertises_resubscribes_and_sends_nothing_stale() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    let clock = Clock::start();
+    let config = section(&format!(
+        r#"
+url = "{}"
+ros_version = 1
+cmd_vel_topic = "/cmd_vel"
+ee_target_topic = "/ee_target"
+ee_pose_topic = "/ee_pose"
+publish_rate_hz = 50
+reconnect_min_s = 0.1
+reconnect_max_s = 0.4
+"#,
+        peer.url()
+    ));
+    let mut robot =
+        RosRobot::connect(rt.handle(), clock, "husky", BOTH, &config, 100.0).expect("valid");
+    let mut base = robot.take_base().expect("base");
+    let mut arm = robot.take_arm().expect("arm");
+    let moving = BaseVelocity {
+        forward: 0.5,
+        ..BaseVelocity::ZERO
+    };
+    let mut tick = |base: &mut dyn MobileBase, v: BaseVelocity| {
+        base.set_velocity(clock.now(), v);
+        arm.set_target(clock.now(), &target());
+    };
+    assert!(drive(
+        LIMIT,
+        || tick(&mut base, moving),
+        || peer.published(1, "/cmd_vel").len() >= 3
+    ));
+
+    peer.kill();
+    let down = wait_until(LIMIT, || {
+        tick(&mut base, moving);
+        let l = base.link(clock.now());
+        !l.up && l.detail.starts_with("reconnecting in ")
+    });
+    assert!(down, "link goes down: {:?}", base.link(clock.now()));
+    // While disconnected the loop switches to zero, then pauses altogether.
+    drive(
+        Duration::from_millis(200),
+        || tick(&mut base, BaseVelocity::ZERO),
+        || false,
+    );
+
+    let peer = peer.restart(&rt);
+    assert!(
+        wait_until(LIMIT, || robot.link(clock.now()).up),
+        "reconnects: {:?}",
+        robot.link(clock.now())
+    );
+    assert_eq!(peer.sessions(), 2);
+    std::thread::sleep(Duration::from_millis(400));
+    assert!(
+        peer.published(2, "/cmd_vel").is_empty() && peer.published(2, "/ee_target").is_empty(),
+        "nothing from before the reconnection is sent: {:?}",
+        peer.log()
+            .iter()
+            .filter(|r| r.session == 2)
+            .collect::<Vec<_>>()
+    );
+    // The loop resumes with zero: the first Twist is zero; then it moves again.
+    assert!(drive(
+        LIMIT,
+        || tick(&mut base, BaseVelocity::ZERO),
+        || !peer.published(2, "/cmd_vel").is_empty()
+    ));
+    assert_eq!(
+        forward_of(&peer.published(2, "/cmd_vel")[0]),
+        0.0,
+        "first Twist after reconnect"
+    );
+    let slow = BaseVelocity {
+        forward: 0.2,
+        ..BaseVelocity::ZERO
+    };
+    assert!(drive(
+        LIMIT,
+        || tick(&mut base, slow),
+        || {
+            peer.published(2, "/cmd_vel")
+                .iter()
+                .any(|r| forward_of(r) == 0.2)
+        }
+    ));
+    let log = peer.log();
+    for topic in ["/cmd_vel", "/ee_target"] {
+        let adv = first_index(&log, 2, "advertise", topic).expect("re-advertised");
+        let publ = first_index(&log, 2, "publish", topic).expect("published again");
+        assert!(
+            adv < publ,
+            "advertise before publish on {topic} after reconnect"
+        );
+    }
+    assert!(
+        first_index(&log, 2, "subscribe", "/ee_pose").is_some(),
+        "re-subscribed"
+    );
+    assert!(
+        log.iter()
+            .filter(|r| r.op["op"] == "publish")
+            .all(|r| r.delivered)
+    );
+    let speeds: Vec<f64> = peer
+        .published(2, "/cmd_vel")
+        .iter()
+        .map(forward_of)
+        .collect();
+    assert!(
+        !speeds.contains(&0.5),
+        "the stale 0.5 m/s never reappears: {speeds:?}"
+    );
+}
+
+#[test]
+fn refused_connection_is_reported_and_retried() {
+    let rt = Runtime::new().expect("runtime");
+    // A port with nobody listening.
+    let addr = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("free port");
+    let config = section(&format!(
+        "url = \"ws://{addr}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2"
+    ));
+    let clock = Clock::start();
+    let mut robot =
+        RosRobot::connect(rt.handle(), clock, "a1", BASE, &config, 100.0).expect("valid");
+    let base = robot.take_base().expect("base");
+    let seen = wait_until(LIMIT, || {
+        let l = base.link(clock.now());
+        !l.up
+            && l.detail.starts_with("reconnecting in ")
+            && l.detail.ends_with("s: connection refused")
+    });
+    assert!(seen, "{:?}", base.link(clock.now()));
+    assert_eq!(base.link(clock.now()).kind, "rosbridge");
+}
+
+#[test]
+fn dropping_the_base_stops_it_and_close_withdraws_the_topics() {
+    let BaseRig {
+        mut base,
+        robot,
+        peer,
+        clock,
+        rt: _rt,
+    } = base_rig(Flavour::Ros2, "publish_rate_hz = 50");
+    let v = BaseVelocity {
+        forward: 0.4,
+        ..BaseVelocity::ZERO
+    };
+    assert!(drive(
+        LIMIT,
+        || base.set_velocity(clock.now(), v),
+        || peer.published(1, "/cmd_vel").len() >= 3
+    ));
+    drop(base);
+    assert!(
+        wait_until(LIMIT, || peer
+            .published(1, "/cmd_vel")
+            .last()
+            .is_some_and(|r| forward_of(r) == 0.0)),
+        "a dropped base is sent a zero Twist"
+    );
+    assert!(robot.close(LIMIT), "closes in time");
+    // Sent before `close` returned; the peer records it when it gets to it.
+    let withdrawn = wait_until(LIMIT, || {
+        first_index(&peer.log(), 1, "unadvertise", "/cmd_vel").is_some()
+    });
+    assert!(withdrawn, "{:?}", peer.log());
+    let last_twist = peer.published(1, "/cmd_vel").pop().expect("twists");
+    assert_eq!(forward_of(&last_twist), 0.0);
+    assert_eq!(robot.link(clock.now()).detail, "closed");
+}
+
+#[test]
+fn ee_feedback_updates_the_pose_and_the_link_follows_it() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros2);
+    let config = section(&format!(
+        r#"
+url = "{}"
+ros_version = 2
+ee_target_topic = "/jaco/ee_target"
+ee_pose_topic = "/jaco/ee_pose"
+feedback_timeout_s = 0.3
+"#,
+        peer.url()
+    ));
+    let parts = RobotParts {
+        base: false,
+        arm: true,
+    };
+    let topic = "/jaco/ee_pose";
+    let frame = "jaco_arm_mount";
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    peer.set_feedback(
+        topic,
+        pose_json(Flavour::Ros2, frame, [0.4, 0.1, 0.3], identity),
+    );
+    let clock = Clock::start();
+    let mut robot =
+        RosRobot::connect(rt.handle(), clock, "jaco", parts, &config, 100.0).expect("valid");
+    let arm = robot.take_arm().expect("arm");
+    let x_is = |x: f64| {
+        arm.ee_pose()
+            .is_some_and(|s| (s.pose.translation.vector.x - x).abs() < 1e-12)
+    };
+    assert!(
+        wait_until(LIMIT, || x_is(0.4) && arm.link(clock.now()).up),
+        "{:?}",
+        arm.link(clock.now())
+    );
+    let first = arm.ee_pose().expect("pose");
+    assert!(
+        first.stamp >= 0.0 && first.stamp <= clock.now(),
+        "stamped in controller time at receipt"
+    );
+    assert!(
+        wait_until(LIMIT, || arm
+            .ee_pose()
+            .is_some_and(|s| s.stamp > first.stamp)),
+        "keeps arriving"
+    );
+    peer.set_feedback(
+        topic,
+        pose_json(Flavour::Ros2, frame, [0.5, 0.1, 0.3], identity),
+    );
+    assert!(wait_until(LIMIT, || x_is(0.5)), "updates");
+
+    // Invalid feedback is rejected, never used, and the link says why.
+    let bad = [
+        (pose_json(Flavour::Ros2, frame, [0.6, 0.1, 0.3], [0.0; 4]), "zero quaternion"),
+        (pose_json(Flavour::Ros2, "world", [0.6, 0.1, 0.3], identity), "frame_id `world`, expected `jaco_arm_mount`"),
+        (
+            r#"{"header":{"frame_id":"jaco_arm_mount"},"pose":{"position":{"x":NaN,"y":0,"z":0},"orientation":{"x":0,"y":0,"z":0,"w":1}}}"#.to_string(),
+            "undecodable frame",
+        ),
+    ];
+    for (msg, reason) in bad {
+        peer.set_feedback(topic, msg);
+        let said = wait_until(LIMIT, || {
+            let l = arm.link(clock.now());
+            !l.up && l.detail.contains(reason)
+        });
+        assert!(said, "{reason}: {:?}", arm.link(clock.now()));
+        assert!(x_is(0.5), "the last valid pose stays");
+        peer.set_feedback(
+            topic,
+            pose_json(Flavour::Ros2, frame, [0.5, 0.1, 0.3], identity),
+        );
+        assert!(wait_until(LIMIT, || arm.link(clock.now()).up), "recovers");
+    }
+
+    // The bridge stays connected but goes silent: the link goes down within the timeout.
+    peer.set_publishing(false);
+    let down = wait_until(LIMIT, || {
+        let l = arm.link(clock.now());
+        !l.up && l.detail.starts_with("no EE pose on /jaco/ee_pose for ")
+    });
+    assert!(down, "{:?}", arm.link(clock.now()));
+    assert!(robot.link(clock.now()).up, "the connection itself is fine");
+    peer.set_publishing(true);
+    assert!(
+        wait_until(LIMIT, || arm.link(clock.now()).up),
+        "up again when feedback resumes"
+    );
+}
+
+const BASE_SYSTEM: &str = r#"
+[[unit]]
+id = "left"
+[unit.arm]
+world_from_mount = { p = [0, 0.5, 0] }
+reach = { max_radius = 0.9 }
+
+[[unit]]
+id = "right"
+[unit.arm]
+world_from_mount = { p = [0, -0.5, 0] }
+reach = { max_radius = 0.9 }
+
+[[unit]]
+id = "dingo"
+[unit.base]
+kind = "holonomic"
+"#;
+
+#[test]
+fn odometry_and_localisation_pose_topics() {
+    let (_, system) = System::from_text(BASE_SYSTEM, Path::new("t.toml")).expect("valid system");
+    let BaseRig {
+        base,
+        robot,
+        peer,
+        clock,
+        rt: _rt,
+    } = base_rig(
+        Flavour::Ros1,
+        "odom_topic = \"/odom\"\npose_topic = \"/mocap/dingo/pose\"\nfeedback_timeout_s = 0.3",
+    );
+    let odom = json!({
+        "header": {"seq": 1, "stamp": {"secs": 1, "nsecs": 0}, "frame_id": "odom"},
+        "child_frame_id": "base_link",
+        "pose": {"pose": {"position": {"x": 3.0, "y": 0.0, "z": 0.0},
+                          "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                 "covariance": vec![0.0; 36]},
+        "twist": {"twist": {"linear": {"x": 0.2, "y": -0.1, "z": 0.0},
+                            "angular": {"x": 0.0, "y": 0.0, "z": 0.3}},
+                  "covariance": vec![0.0; 36]},
+    });
+    assert!(
+        RosPoses::new(&system, [])
+            .expect_err("no robots")
+            .to_string()
+            .contains("unit `dingo`: rosbridge: localisation source is \"ros\"")
+    );
+    let mut poses = RosPoses::new(&system, [&robot]).expect("dingo has a pose topic");
+    // Connected, but odometry is configured and has not arrived: the base link is down.
+    assert!(wait_until(LIMIT, || robot.link(clock.now()).up));
+    let l = base.link(clock.now());
+    assert!(!l.up && l.detail.contains("odometry"), "{l:?}");
+    assert!(!poses.link(clock.now()).up);
+
+    peer.set_feedback("/odom", odom.to_string());
+    peer.set_feedback(
+        "/mocap/dingo/pose",
+        pose_json(
+            Flavour::Ros1,
+            "world",
+            [1.0, 2.0, 0.1],
+            [
+                0.0,
+                0.0,
+                std::f64::consts::FRAC_1_SQRT_2,
+                std::f64::consts::FRAC_1_SQRT_2,
+            ],
+        ),
+    );
+    assert!(
+        wait_until(LIMIT, || base.link(clock.now()).up),
+        "{:?}",
+        base.link(clock.now())
+    );
+    let o = base.odometry().expect("odometry");
+    assert_eq!(
+        o.velocity,
+        BaseVelocity {
+            forward: 0.2,
+            lateral: -0.1,
+            yaw_rate: 0.3
+        }
+    );
+    assert!(
+        wait_until(LIMIT, || poses.link(clock.now()).up),
+        "{:?}",
+        poses.link(clock.now())
+    );
+    let mut out = [None];
+    poses.poses(clock.now(), &mut out);
+    let p = out[0].expect("localised");
+    assert!((p.pose.translation.vector - nalgebra::Vector3::new(1.0, 2.0, 0.1)).norm() < 1e-12);
+    assert!(
+        (coop_teleop::geometry::heading(&p.pose.rotation) - std::f64::consts::FRAC_PI_2).abs()
+            < 1e-6
+    );
+    assert_eq!(robot.pose().map(|s| s.pose), Some(p.pose));
+
+    peer.set_publishing(false);
+    assert!(
+        wait_until(LIMIT, || {
+            let (b, l) = (base.link(clock.now()), poses.link(clock.now()));
+            !b.up
+                && b.detail.starts_with("no odometry on /odom")
+                && !l.up
+                && l.detail.starts_with("dingo: no pose on /mocap/dingo/pose")
+        }),
+        "{:?} / {:?}",
+        base.link(clock.now()),
+        poses.link(clock.now())
+    );
+}
+
+fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
+    format!(
+        r#"
+[[unit]]
+id = "{id}"
+[unit.arm]
+world_from_mount = {{ p = [0, {y}, 0] }}
+reach = {{ max_radius = 0.9 }}
+[unit.rosbridge]
+url = "{}"
+ros_version = 2
+ee_target_topic = "/{id}/ee_target"
+ee_pose_topic = "/{id}/ee_pose"
+feedback_timeout_s = 0.5
+"#,
+        peer.url()
+    )
+}
+
+#[test]
+fn a_silent_arm_freezes_cooperative_motion() {
+    let rt = Runtime::new().expect("runtime");
+    let peers = [
+        Peer::start(&rt, Flavour::Ros2),
+        Peer::start(&rt, Flavour::Ros2),
+    ];
+    let text = format!(
+        "[control]\nrate_hz = 100\n{}{}",
+        arm_unit("left", 0.5, &peers[0]),
+        arm_unit("right", -0.5, &peers[1])
+    );
+    let (config, system) = System::from_text(&text, Path::new("coop.toml")).expect("valid system");
+    // Each peer is an ideal arm: it reports the last target it received as the EE pose.
+    let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
+    for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
+        let frame = format!("{id}_arm_mount");
+        peer.set_feedback(
+            &format!("/{id}/ee_pose"),
+            pose_json(Flavour::Ros2, &frame, p, [0.0, 0.0, 0.0, 1.0]),
+        );
+        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+    }
+    let clock = Clock::start();
+    let mut arms: Vec<_> = config
+        .units
+        .iter()
+        .map(|u| {
+            let mut r = RosRobot::for_unit(rt.handle(), clock, u, config.control.rate_hz)
+                .expect("valid")
+                .expect("a rosbridge unit");
+            let arm = r.take_arm().expect("arm");
+            (r, arm)
+        })
+        .collect();
+    let mut controller = Controller::new(Arc::new(system), config.control.clone());
+    let mut seq = 0;
+    let mut step = |arms: &mut Vec<(RosRobot, coop_teleop::ros::RosArm)>,
+                    deadman: bool,
+                    events: Vec<Event>| {
+        let now = clock.now();
+        seq += 1;
+        let input = TickInput {
+            time: now,
+            operator: OperatorInput {
+                session: Some(1),
+                command: Some(OperatorCommand {
+                    seq,
+                    axes: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    deadman,
+                    received: now,
+                }),
+            },
+            events,
+            bases: Vec::new(),
+            arms: arms
+                .iter()
+                .map(|(_, a)| ArmFeedback {
+                    mount_from_ee: a.ee_pose(),
+                    link_ok: a.link(now).up,
+                })
+                .collect(),
+        };
+        let out = controller.step(&input);
+        for ((_, arm), t) in arms.iter_mut().zip(&out.arm_targets) {
+            if let Some(t) = t {
+                arm.set_target(now, t);
+            }
+        }
+        out
+    };
+
+    // Both arms report; the operator selects group 4 on both arms, deadman released.
+    let select = Event::Select {
+        group: 4,
+        targets: vec!["left.arm".into(), "right.arm".into()],
+    };
+    let out = step(&mut arms, false, vec![select]);
+    assert_eq!(out.event_results, vec![Ok(())]);
+    assert!(
+        wait_until(LIMIT, || {
+            let out = step(&mut arms, false, Vec::new());
+            out.object.as_ref().is_some_and(|o| o.held) && out.freeze.is_empty()
+        }),
+        "the object is established from both arms' feedback"
+    );
+    let initial = step(&mut arms, false, Vec::new()).arm_targets;
+
+    // Deadman held: the object, hence both targets, move.
+    let moved = |targets: &[Option<Iso>]| {
+        targets.iter().zip(&initial).all(|(t, i)| match (t, i) {
+            (Some(t), Some(i)) => (t.translation.vector - i.translation.vector).norm() > 0.01,
+            _ => false,
+        })
+    };
+    assert!(
+        wait_until(LIMIT, || {
+            let out = step(&mut arms, true, Vec::new());
+            out.freeze.is_empty() && out.moving && moved(&out.arm_targets)
+        }),
+        "cooperative motion runs while both links are up"
+    );
+
+    // The left bridge stays connected but its feedback stops: the left link goes down, and
+    // cooperative motion freezes with the deadman still held.
+    peers[0].set_publishing(false);
+    let mut frozen = None;
+    assert!(
+        wait_until(LIMIT, || {
+            let out = step(&mut arms, true, Vec::new());
+            let stop = !out.freeze.is_empty();
+            if stop {
+                frozen = Some(out);
+            }
+            stop
+        }),
+        "freezes when the left arm's link goes down"
+    );
+    let frozen = frozen.expect("frozen output");
+    assert!(!arms[0].1.link(clock.now()).up && arms[1].1.link(clock.now()).up);
+    for _ in 0..20 {
+        std::thread::sleep(TICK);
+        let out = step(&mut arms, true, Vec::new());
+        assert!(!out.freeze.is_empty() && !out.moving, "{:?}", out.freeze);
+        assert_eq!(out.arm_targets, frozen.arm_targets, "targets stop changing");
+    }
+
+    // Feedback resumes: motion resumes.
+    peers[0].set_publishing(true);
+    assert!(
+        wait_until(LIMIT, || {
+            let out = step(&mut arms, true, Vec::new());
+            out.freeze.is_empty() && out.arm_targets != frozen.arm_targets
+        }),
+        "motion resumes with the link"
+    );
+}
