@@ -11,6 +11,7 @@ pub mod backend;
 pub mod cli;
 pub mod config;
 pub mod control;
+pub mod gamepad;
 pub mod geometry;
 pub mod modes;
 pub mod natnet;

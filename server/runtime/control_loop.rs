@@ -120,7 +120,7 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
         let mut events = Vec::new();
         let mut replies = Vec::new();
         while let Ok(req) = requests.try_recv() {
-            if desk.is_operator(req.session) {
+            if desk.accepts(req.session, &req.event) {
                 events.push(req.event);
                 replies.push(req.reply);
             }

@@ -25,6 +25,9 @@ pub struct Request {
     pub reply: oneshot::Sender<Result<(), EventError>>,
 }
 
+/// The session id of the server machine's gamepad (connections start at 1).
+pub const GAMEPAD_SESSION: u64 = 0;
+
 /// Capacity of the request queue; beyond it requests are refused with `busy`.
 pub const REQUEST_QUEUE: usize = 64;
 
@@ -293,6 +296,43 @@ impl Desk {
         Ok(rx)
     }
 
+    /// Queues a request from the server machine's gamepad: an e-stop always; anything else only
+    /// while an operator is connected and has chosen the gamepad as input.
+    pub fn gamepad_request(
+        &self,
+        event: Event,
+    ) -> Result<oneshot::Receiver<Result<(), EventError>>, ProtocolError> {
+        if !self.accepts(GAMEPAD_SESSION, &event) {
+            return Err(ProtocolError::new(
+                "source_inactive",
+                "the server gamepad is not the operator's input source",
+            ));
+        }
+        let (reply, rx) = oneshot::channel();
+        self.requests
+            .try_send(Request {
+                session: GAMEPAD_SESSION,
+                event,
+                reply,
+            })
+            .map_err(|_| ProtocolError::new("busy", "too many requests in flight"))?;
+        Ok(rx)
+    }
+
+    /// Whether a request of `session` is to be carried out now (checked again by the loop, as
+    /// the operator may have changed since it was queued).
+    pub fn accepts(&self, session: u64, event: &Event) -> bool {
+        let st = self.state();
+        if session == GAMEPAD_SESSION {
+            matches!(event, Event::Estop)
+                || (st.operator.is_some()
+                    && st.source == InputSource::ServerGamepad
+                    && st.server_gamepad)
+        } else {
+            st.operator.as_ref().is_some_and(|(s, _)| *s == session)
+        }
+    }
+
     /// Counts a connection in (`true`) or out.
     pub fn session_open(&self, open: bool) {
         if open {
@@ -370,6 +410,51 @@ mod tests {
             desk.browser_command(1, 2, [0.0; 6], false, 0.0)
                 .map_err(|e| e.code),
             Err("source_inactive")
+        );
+    }
+
+    #[test]
+    fn the_server_gamepad_drives_only_when_chosen_but_can_always_stop() {
+        let (desk, mut rx) = Desk::new("t".into());
+        assert!(
+            desk.gamepad_request(Event::Estop).is_ok(),
+            "e-stop from the pad, even with nobody operating"
+        );
+        assert!(rx.try_recv().is_ok_and(|r| r.session == GAMEPAD_SESSION));
+        assert_eq!(
+            desk.gamepad_request(Event::CycleGroup)
+                .map(|_| ())
+                .map_err(|e| e.code),
+            Err("source_inactive")
+        );
+        let (tx, _r) = mpsc::channel(4);
+        desk.claim(1, "t", false, tx).expect("claim");
+        desk.set_server_gamepad(true);
+        desk.gamepad_command(OperatorCommand {
+            seq: 1,
+            axes: [0.3; 6],
+            deadman: true,
+            received: 0.0,
+        });
+        assert!(
+            desk.operator_input().0.command.is_none(),
+            "the browser is still the source"
+        );
+        assert!(desk.gamepad_request(Event::CycleGroup).is_err());
+        desk.set_source(1, InputSource::ServerGamepad)
+            .expect("choose the pad");
+        desk.gamepad_command(OperatorCommand {
+            seq: 2,
+            axes: [0.3; 6],
+            deadman: true,
+            received: 0.0,
+        });
+        assert_eq!(desk.operator_input().0.command.map(|c| c.seq), Some(2));
+        assert!(desk.gamepad_request(Event::CycleGroup).is_ok());
+        desk.set_server_gamepad(false);
+        assert!(
+            desk.operator_input().0.command.is_none(),
+            "an unplugged pad's command is dropped"
         );
     }
 }

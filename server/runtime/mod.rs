@@ -54,6 +54,7 @@ pub struct Console {
     stop_server: Option<oneshot::Sender<()>>,
     server: Option<tokio::task::JoinHandle<()>>,
     control: Option<control_loop::LoopHandle>,
+    gamepad: Option<crate::gamepad::GamepadHandle>,
 }
 
 /// Loads a config file, or the built-in paper simulation for the default path when the file is
@@ -118,6 +119,7 @@ impl Console {
             .await
             .with_context(|| format!("cannot listen on {bind}"))?;
         let addr = listener.local_addr()?;
+        let gamepad = crate::gamepad::spawn(&config.gamepad, Arc::clone(&desk), clock);
         let app = crate::web::app(&config, Arc::clone(&system), desk, clock, snap_rx);
         let router = crate::web::router(app);
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
@@ -137,6 +139,7 @@ impl Console {
             stop_server: Some(stop_tx),
             server: Some(server),
             control: Some(control),
+            gamepad,
         })
     }
 
@@ -149,6 +152,7 @@ impl Console {
             // Open WebSockets do not end a graceful shutdown; give it a moment, then move on.
             let _ = tokio::time::timeout(std::time::Duration::from_secs(2), s).await;
         }
+        drop(self.gamepad.take());
         if let Some(c) = self.control.take() {
             let _ = tokio::task::spawn_blocking(move || c.stop()).await;
         }
