@@ -1,4 +1,14 @@
-//! OptiTrack Motive over NatNet: configuration of the client (`[localisation.natnet]`).
+//! OptiTrack Motive over NatNet: configuration of the client (`[localisation.natnet]`), and the
+//! adapter that turns Motive's rigid bodies into base localisation.
+//!
+//! - [`wire`]: a pure, panic-free parser of NatNet packets (bitstreams 2.0-2.11, 3.x, 4.x);
+//! - [`encode`]: building packets (the client's requests; frames and model definitions for
+//!   tests and fake servers);
+//! - [`client`]: the tokio UDP client (multicast or unicast, works with frames alone);
+//! - [`tracker`]: rigid bodies to bases, Motive's Y-up frame to our z-up world;
+//! - [`source`]: [`NatNetPoses`], the [`crate::backend::PoseSource`] the runtime uses:
+//!   `NatNetPoses::start(runtime_handle, &config, &system, clock)?`;
+//! - [`cli`]: `coop-teleop natnet listen|decode`.
 
 use serde::Deserialize;
 
@@ -28,7 +38,9 @@ pub enum UpAxis {
 pub struct NatNetConfig {
     /// Address of the Motive machine (commands and, in unicast, frames). Default "127.0.0.1".
     pub server: String,
-    /// Local interface address to receive on (and join the multicast group on). Default "0.0.0.0".
+    /// Local interface address (IPv4): the command socket binds it and the multicast group is
+    /// joined on it (the data socket itself binds `0.0.0.0:data_port`, as multicast needs).
+    /// Default "0.0.0.0" (the system picks the interface).
     pub local: String,
     /// "multicast" (default) or "unicast".
     pub transport: Transport,
@@ -36,11 +48,12 @@ pub struct NatNetConfig {
     pub multicast_group: String,
     /// Motive's command port. Default 1510.
     pub command_port: u16,
-    /// Motive's data port. Default 1511.
+    /// Motive's data port, bound (with SO_REUSEADDR) to receive multicast frames; frames sent
+    /// straight to it are taken too. Unused in unicast. Default 1511.
     pub data_port: u16,
     /// Motive's up axis: "y" (default) or "z".
     pub up_axis: UpAxis,
-    /// Unicast keep-alive period, seconds. Default 1.
+    /// Unicast keep-alive period, seconds (at least 0.05). Default 1.
     pub keepalive_s: f64,
 }
 
@@ -59,4 +72,26 @@ impl Default for NatNetConfig {
     }
 }
 
+impl NatNetConfig {
+    /// Unicast from this machine to a (fake) Motive listening on `127.0.0.1:command_port`.
+    #[cfg(test)]
+    pub(crate) fn loopback_unicast(command_port: u16) -> Self {
+        NatNetConfig {
+            server: "127.0.0.1".into(),
+            local: "127.0.0.1".into(),
+            transport: Transport::Unicast,
+            command_port,
+            ..NatNetConfig::default()
+        }
+    }
+}
+
 pub mod cli;
+pub mod client;
+pub mod encode;
+pub mod source;
+pub mod tracker;
+pub mod wire;
+
+pub use client::NatNetError;
+pub use source::NatNetPoses;
