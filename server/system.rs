@@ -227,6 +227,18 @@ impl System {
                 arms.push(arm);
                 Some(arms.len() - 1)
             });
+            if let Some(rb) = &uc.rosbridge
+                && let Err(e) = rb.validate(&uc.id, crate::ros::RobotParts::of(uc))
+            {
+                for i in e.issues {
+                    let keys: &[&str] = if i.field == "rosbridge" {
+                        &["rosbridge"]
+                    } else {
+                        &["rosbridge", i.field]
+                    };
+                    issue(keys, i.message);
+                }
+            }
             if let (Some(b), Some(a)) = (base_index, arm_index) {
                 bases[b].arms.push(a);
             }

@@ -4,6 +4,7 @@
 use super::control_loop::Backends;
 use crate::backend::{Clock, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::{Config, LocalisationSource};
+use crate::ros::{RosPoses, RosRobot};
 use crate::sim::{SharedWorld, SimWorld};
 use crate::system::System;
 use anyhow::bail;
@@ -16,41 +17,50 @@ pub fn build(
     handle: &tokio::runtime::Handle,
     clock: Clock,
 ) -> anyhow::Result<Backends> {
-    let _ = (handle, clock);
-    let simulated = |unit: usize| config.units[unit].rosbridge.is_none();
+    let mut robots: Vec<Option<RosRobot>> = config
+        .units
+        .iter()
+        .map(|u| RosRobot::for_unit(handle, clock, u, config.control.rate_hz))
+        .collect::<Result<_, _>>()?;
     let sim = crate::sim::needed(config)
         .then(|| SharedWorld::new(SimWorld::new(Arc::clone(system), config)));
     if config.localisation.source == LocalisationSource::Simulator
-        && let Some(b) = system.bases.iter().find(|b| !simulated(b.unit))
+        && let Some(b) = system.bases.iter().find(|b| robots[b.unit].is_some())
     {
         bail!(
-            "[localisation] source = \"simulator\" cannot localise {}, which is a real robot (it has a rosbridge section): \
-             use source = \"natnet\" or \"ros\"",
+            "[localisation] source = \"simulator\" cannot localise {}, which is a real robot (it has a \
+             rosbridge section): use source = \"natnet\" or \"ros\"",
             b.id
         );
     }
     let mut bases: Vec<Box<dyn MobileBase>> = Vec::new();
     for (j, b) in system.bases.iter().enumerate() {
-        match (&sim, simulated(b.unit)) {
-            (Some(w), true) => bases.push(Box::new(w.base(j))),
-            _ => bail!(
-                "{}: rosbridge robots are not wired into the runtime yet",
+        match (robots[b.unit].as_mut().and_then(RosRobot::take_base), &sim) {
+            (Some(ros), _) => bases.push(Box::new(ros)),
+            (None, Some(w)) => bases.push(Box::new(w.base(j))),
+            (None, None) => bail!(
+                "{}: no back end (neither rosbridge nor the simulator)",
                 b.id
             ),
         }
     }
     let mut arms: Vec<Box<dyn Manipulator>> = Vec::new();
     for (i, a) in system.arms.iter().enumerate() {
-        match (&sim, simulated(a.unit)) {
-            (Some(w), true) => arms.push(Box::new(w.arm(i))),
-            _ => bail!(
-                "{}: rosbridge robots are not wired into the runtime yet",
+        match (robots[a.unit].as_mut().and_then(RosRobot::take_arm), &sim) {
+            (Some(ros), _) => arms.push(Box::new(ros)),
+            (None, Some(w)) => arms.push(Box::new(w.arm(i))),
+            (None, None) => bail!(
+                "{}: no back end (neither rosbridge nor the simulator)",
                 a.id
             ),
         }
     }
     let poses: Box<dyn PoseSource> = match (config.localisation.source, &sim) {
         (LocalisationSource::Simulator, Some(w)) => Box::new(w.mocap()),
+        (LocalisationSource::Simulator, None) => {
+            bail!("[localisation] source = \"simulator\" needs simulated units")
+        }
+        (LocalisationSource::Ros, _) => Box::new(RosPoses::new(system, robots.iter().flatten())?),
         (source, _) => bail!("localisation source {source:?} is not wired into the runtime yet"),
     };
     let steppers: Vec<Box<dyn Steppable>> = sim

@@ -1,0 +1,313 @@
+//! The grasp under every cooperative mode, measured on the simulated robots (issue 3): the
+//! simulator's ground-truth strain must stay under 5 mm on every streamed state.
+//!
+//! These tests measure physical behaviour in real time, so they run one at a time in their own
+//! test binary: a control loop starved of CPU by ten other consoles would let the simulated
+//! bases drive on with stale arm targets, which is what real robots would do too, and not
+//! what these tests are about (the loop's overrun count is printed when a check fails).
+
+mod common;
+
+use common::*;
+use serde_json::{Value, json};
+use std::time::Duration;
+
+/// One test at a time in this binary.
+static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// Drives for `secs` while the observer checks every state; returns the states seen.
+async fn drive(
+    op: &mut Operator,
+    obs: &mut Client,
+    axes: [f64; 6],
+    secs: f64,
+    mut check: impl FnMut(&Value),
+) -> Vec<Value> {
+    op.set(axes, true);
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+    let mut seen = Vec::new();
+    while tokio::time::Instant::now() < deadline {
+        let s = obs.state().await;
+        check(&s);
+        seen.push(s);
+    }
+    seen
+}
+
+fn strain_ok(s: &Value) {
+    if let Some(o) = s.get("object").filter(|o| o["held"] == true) {
+        assert_eq!(o["strain_source"], "simulator");
+        let strain = o["grasp_strain"].as_f64().expect("strain");
+        assert!(
+            strain < 0.005,
+            "grasp strain {strain} m at tick {} (group {}, loop {})",
+            s["tick"],
+            s["mode"]["group"],
+            s["loop"]
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
+    let _serial = SERIAL.lock().await;
+    let server = Server::start("config/sim-paper.toml");
+    let mut op = Operator::connect(&server).await;
+    let mut obs = connect(&server.ws_url("role=observer")).await;
+    assert_eq!(obs.hello["role"], "observer");
+    assert_eq!(obs.hello["modes"]["total"], 11);
+
+    // Group 4: roll, then yaw, then translate; the object turns about its centre and moves.
+    let s = op.select(4, &["husky.arm", "dingo.arm"]).await;
+    op.arm_and_drive([0.0; 6]).await;
+    let held = obs
+        .state_where(2.0, "object held", |s| s["object"]["held"] == true)
+        .await;
+    let c0 = p3(&held["object"]["center"]);
+    let d0 = held["object"]["diameter"].as_f64().expect("diameter");
+    assert!(
+        (d0 - 0.4).abs() < 0.01,
+        "the paper system's EEs are 0.4 m apart: {d0}"
+    );
+    let _ = s;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.0, 0.8, 0.0, 0.0],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    let last = states.last().expect("states");
+    assert!(
+        dist(p3(&last["object"]["center"]), c0) < 0.005,
+        "roll keeps the centre"
+    );
+    let (e0, e1) = (ee_p(last, 0), ee_p(last, 1));
+    assert!(
+        (dist(e0, e1) - d0).abs() < 0.005,
+        "EEs stay a diameter apart while rolling"
+    );
+    assert!(
+        (e0[2] - e1[2]).abs() > 0.05,
+        "the roll tilted the diameter: {e0:?} {e1:?}"
+    );
+    drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.0, 0.0, 0.0, -0.8],
+        1.0,
+        strain_ok,
+    )
+    .await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.6, 0.0, 0.4, 0.0, 0.0, 0.0],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    let moved = p3(&states.last().expect("states")["object"]["center"]);
+    assert!(
+        dist(moved, c0) > 0.05,
+        "translation moved the object: {c0:?} -> {moved:?}"
+    );
+
+    // Group 2: the Husky drives towards the object; the object stays where it is.
+    op.set([0.0; 6], false);
+    op.select(2, &["husky.base"]).await;
+    let before = obs.state().await;
+    op.arm_and_drive([0.0; 6]).await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    let after = states.last().expect("states");
+    assert!(
+        dist(base_p(after, 0), base_p(&before, 0)) > 0.08,
+        "the husky moved"
+    );
+    assert!(
+        dist(
+            p3(&after["object"]["center"]),
+            p3(&before["object"]["center"])
+        ) < 0.005,
+        "object fixed in the world"
+    );
+    assert!(
+        dist(base_p(after, 1), base_p(&before, 1)) < 0.002,
+        "the dingo stood still"
+    );
+
+    // Group 3: the Dingo backs away and carries the object; the Husky's arm follows it.
+    op.set([0.0; 6], false);
+    op.select(3, &["dingo.base"]).await;
+    let before = obs.state().await;
+    op.arm_and_drive([0.0; 6]).await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [-0.4, 0.2, 0.0, 0.0, 0.0, 0.0],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    let after = states.last().expect("states");
+    let base_move = dist(base_p(after, 1), base_p(&before, 1));
+    let obj_move = dist(
+        p3(&after["object"]["center"]),
+        p3(&before["object"]["center"]),
+    );
+    assert!(base_move > 0.05, "the dingo moved {base_move}");
+    assert!(
+        (obj_move - base_move).abs() < 0.01,
+        "the object moved with it: {obj_move} vs {base_move}"
+    );
+
+    // Group 5: both bases together with the object; the follower keeps formation.
+    op.set([0.0; 6], false);
+    op.select(5, &["husky.base", "dingo.base"]).await;
+    let before = obs.state().await;
+    let gap0 = dist(base_p(&before, 0), base_p(&before, 1));
+    op.arm_and_drive([0.0; 6]).await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.5, 0.0, 0.0, 0.0, 0.0, 0.3],
+        2.0,
+        |s| {
+            strain_ok(s);
+            let gap = dist(base_p(s, 0), base_p(s, 1));
+            assert!(
+                (gap - gap0).abs() < 0.03,
+                "formation kept: gap {gap} vs {gap0}"
+            );
+        },
+    )
+    .await;
+    let after = states.last().expect("states");
+    assert!(
+        dist(base_p(after, 1), base_p(&before, 1)) > 0.08,
+        "the follower moved"
+    );
+    assert!(
+        !after["robots"][1]["base"]["formation_target"].is_null(),
+        "the follower's formation target is streamed"
+    );
+
+    // Group 6: both bases move, the object stays fixed in the world.
+    op.set([0.0; 6], false);
+    op.select(6, &["husky.base", "dingo.base"]).await;
+    let before = obs.state().await;
+    op.arm_and_drive([0.0; 6]).await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.4],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    let after = states.last().expect("states");
+    assert!(
+        dist(base_p(after, 1), base_p(&before, 1)) > 0.02,
+        "the follower swung round the turning leader"
+    );
+    assert_ne!(
+        after["robots"][0]["base"]["pose"]["q"], before["robots"][0]["base"]["pose"]["q"],
+        "the leader turned"
+    );
+    assert!(
+        dist(
+            p3(&after["object"]["center"]),
+            p3(&before["object"]["center"])
+        ) < 0.005,
+        "object fixed in the world"
+    );
+
+    // Group 1: a grasping arm moved alone releases the object; a base drives alone.
+    op.set([0.0; 6], false);
+    op.select(1, &["husky.arm"]).await;
+    let before = obs.state().await;
+    op.arm_and_drive([0.0; 6]).await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.8, 0.0, 0.0, 0.0],
+        1.0,
+        |_| {},
+    )
+    .await;
+    let after = states.last().expect("states");
+    assert!(
+        ee_p(after, 0)[2] - ee_p(&before, 0)[2] > 0.03,
+        "the husky arm rose"
+    );
+    assert_eq!(
+        after["object"]["held"], false,
+        "a group-1 motion of a grasping arm releases the object"
+    );
+    op.set([0.0; 6], false);
+    op.select(1, &["dingo.base"]).await;
+    op.arm_and_drive([0.0; 6]).await;
+    let before = obs.state().await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.8],
+        1.0,
+        |_| {},
+    )
+    .await;
+    let q0 = before["robots"][1]["base"]["pose"]["q"].clone();
+    assert_ne!(
+        states.last().expect("states")["robots"][1]["base"]["pose"]["q"],
+        q0,
+        "the dingo turned"
+    );
+    op.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_system_direct_selection_and_cooperative_motion() {
+    let _serial = SERIAL.lock().await;
+    let server = Server::start("config/large.toml");
+    let mut op = Operator::connect(&server).await;
+    let mut obs = connect(&server.ws_url("role=observer")).await;
+    // Three of six arms, then four bases led by the legged one.
+    let s = op.select(4, &["m1.arm", "f1.arm", "m4.arm"]).await;
+    assert_eq!(s["mode"]["targets"], json!(["m1.arm", "f1.arm", "m4.arm"]));
+    op.arm_and_drive([0.0; 6]).await;
+    let s = obs
+        .state_where(3.0, "held by three", |s| s["object"]["held"] == true)
+        .await;
+    assert_eq!(s["object"]["grasp"], json!(["m1.arm", "f1.arm", "m4.arm"]));
+    drive(
+        &mut op,
+        &mut obs,
+        [0.0, 0.0, 0.5, 0.0, 0.0, 0.5],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    op.set([0.0; 6], false);
+    let s = op
+        .select(5, &["m2.base", "m1.base", "m3.base", "m4.base"])
+        .await;
+    assert_eq!(s["mode"]["leader"], "m2.base");
+    op.arm_and_drive([0.0; 6]).await;
+    drive(
+        &mut op,
+        &mut obs,
+        [0.4, 0.0, 0.0, 0.0, 0.0, 0.0],
+        1.5,
+        strain_ok,
+    )
+    .await;
+    op.close().await;
+}
