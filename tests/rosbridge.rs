@@ -1082,3 +1082,112 @@ fn a_silent_arm_freezes_cooperative_motion() {
         "motion resumes with the link"
     );
 }
+
+mod common;
+
+/// The whole console against two rosbridge peers: the stream shows the robots' feedback and
+/// links, cooperative motion reaches the peers as EE targets, and a silent robot freezes it.
+#[test]
+fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
+    let rt = Runtime::new().expect("runtime");
+    let peers = [
+        Peer::start(&rt, Flavour::Ros2),
+        Peer::start(&rt, Flavour::Ros2),
+    ];
+    let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
+    for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
+        peer.set_feedback(
+            &format!("/{id}/ee_pose"),
+            pose_json(
+                Flavour::Ros2,
+                &format!("{id}_arm_mount"),
+                p,
+                [0.0, 0.0, 0.0, 1.0],
+            ),
+        );
+        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+    }
+    let text = format!(
+        "name = \"two ROS arms\"\n{}{}",
+        arm_unit("left", 0.5, &peers[0]),
+        arm_unit("right", -0.5, &peers[1])
+    );
+    let dir = std::env::temp_dir().join(format!("coop-teleop-ros-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let file = dir.join("ros.toml");
+    std::fs::write(&file, text).expect("config");
+    let server = common::Server::start(file.to_str().expect("path"));
+    rt.block_on(async {
+        let mut obs = common::connect(&server.ws_url("role=observer")).await;
+        let s = obs
+            .state_where(10.0, "both links up", |s| {
+                (0..2).all(|i| s["robots"][i]["arm"]["link"]["up"] == true)
+            })
+            .await;
+        assert_eq!(s["robots"][0]["arm"]["link"]["kind"], "rosbridge");
+        // left's mount is at (0, 0.5, 0): the reported EE (0.4, -0.3, 0.2) is (0.4, 0.2, 0.2) in the world.
+        let ee = common::ee_p(&s, 0);
+        assert!(
+            common::dist(ee, [0.4, 0.2, 0.2]) < 1e-6,
+            "streamed EE from ROS feedback: {ee:?}"
+        );
+
+        let mut op = common::Operator::connect(&server).await;
+        op.select(4, &["left.arm", "right.arm"]).await;
+        op.arm_and_drive([0.0; 6]).await;
+        let held = obs
+            .state_where(5.0, "held", |s| s["object"]["held"] == true)
+            .await;
+        let c0 = common::p3(&held["object"]["center"]);
+        op.set([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], true);
+        let moved = obs
+            .state_where(5.0, "the object rising", |s| {
+                common::p3(&s["object"]["center"])[2] > c0[2] + 0.02
+            })
+            .await;
+        assert!(
+            moved["safety"]["freeze"]
+                .as_array()
+                .is_some_and(|f| f.is_empty())
+        );
+        // The peers got the targets (and echoed them back as the EE poses the stream shows).
+        let published = peers[0]
+            .log()
+            .iter()
+            .filter(|r| r.op["op"] == "publish" && r.op["topic"] == "/left/ee_target")
+            .count();
+        assert!(published > 10, "EE targets reached the robot ({published})");
+        assert!(
+            common::ee_p(&moved, 0)[2] > 0.2 + 0.01,
+            "the robot's feedback follows its targets"
+        );
+
+        // The left robot falls silent: cooperative motion freezes, the stream says why.
+        peers[0].set_publishing(false);
+        let frozen = obs
+            .state_where(5.0, "frozen on left", |s| {
+                s["safety"]["freeze"].as_array().is_some_and(|f| {
+                    f.iter()
+                        .any(|x| x["code"] == "link_down" && x["parts"][0] == "left.arm")
+                })
+            })
+            .await;
+        assert_eq!(frozen["robots"][0]["arm"]["link"]["up"], false);
+        let c1 = common::p3(&frozen["object"]["center"]);
+        for _ in 0..10 {
+            let s = obs.state().await;
+            assert!(
+                common::dist(common::p3(&s["object"]["center"]), c1) < 1e-9,
+                "nothing moves while frozen"
+            );
+        }
+        // It speaks again: motion resumes.
+        peers[0].set_publishing(true);
+        obs.state_where(5.0, "moving again", |s| {
+            common::p3(&s["object"]["center"])[2] > c1[2] + 0.005
+        })
+        .await;
+        op.close().await;
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}

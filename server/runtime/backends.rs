@@ -4,6 +4,7 @@
 use super::control_loop::Backends;
 use crate::backend::{Clock, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::{Config, LocalisationSource};
+use crate::natnet::NatNetPoses;
 use crate::ros::{RosPoses, RosRobot};
 use crate::sim::{SharedWorld, SimWorld};
 use crate::system::System;
@@ -61,7 +62,9 @@ pub fn build(
             bail!("[localisation] source = \"simulator\" needs simulated units")
         }
         (LocalisationSource::Ros, _) => Box::new(RosPoses::new(system, robots.iter().flatten())?),
-        (source, _) => bail!("localisation source {source:?} is not wired into the runtime yet"),
+        (LocalisationSource::Natnet, _) => {
+            Box::new(NatNetPoses::start(handle, config, system, clock)?)
+        }
     };
     let steppers: Vec<Box<dyn Steppable>> = sim
         .iter()
