@@ -369,7 +369,7 @@ fn default_base_max_accel() -> [f64; 3] {
 }
 
 /// Simulation parameters of a base (`[unit.base.sim]`).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimBaseConfig {
     /// Initial pose in the world (`p`, and `rpy_deg` or `q`). Default: origin.
@@ -385,19 +385,6 @@ pub struct SimBaseConfig {
     /// Systematic error of the achieved speed: 0.05 means 5 % faster than commanded. Default 0
     /// (0.06 legged), a cause of the paper's open-loop follower drift.
     pub speed_error: Option<f64>,
-}
-
-impl Default for SimBaseConfig {
-    fn default() -> Self {
-        SimBaseConfig {
-            initial: PoseConfig::default(),
-            time_constant_s: None,
-            delay_s: None,
-            gait_hz: None,
-            gait_sway_m: None,
-            speed_error: None,
-        }
-    }
 }
 
 /// An arm (`[unit.arm]`).

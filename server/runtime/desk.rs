@@ -60,6 +60,12 @@ struct State {
     server_gamepad: bool,
 }
 
+impl State {
+    fn operates(&self, session: u64) -> bool {
+        self.operator.as_ref().is_some_and(|(s, _)| *s == session)
+    }
+}
+
 /// The desk (one per console).
 #[derive(Debug)]
 pub struct Desk {
@@ -158,7 +164,7 @@ impl Desk {
     /// Ends session `session`'s operator role, if it has it (release or disconnect).
     pub fn release(&self, session: u64) {
         let mut st = self.state();
-        if st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+        if st.operates(session) {
             st.operator = None;
             st.browser = None;
             st.changed_tick = self.tick();
@@ -167,10 +173,7 @@ impl Desk {
 
     /// True when `session` operates.
     pub fn is_operator(&self, session: u64) -> bool {
-        self.state()
-            .operator
-            .as_ref()
-            .is_some_and(|(s, _)| *s == session)
+        self.state().operates(session)
     }
 
     /// Stores a browser command of `session`, received at controller time `now`.
@@ -183,7 +186,7 @@ impl Desk {
         now: f64,
     ) -> Result<(), ProtocolError> {
         let mut st = self.state();
-        if !st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+        if !st.operates(session) {
             return Err(ProtocolError::new(
                 "read_only",
                 "you are an observer: only the operator sends commands",
@@ -226,7 +229,7 @@ impl Desk {
     /// Chooses the active input source (operator only).
     pub fn set_source(&self, session: u64, source: InputSource) -> Result<(), ProtocolError> {
         let mut st = self.state();
-        if !st.operator.as_ref().is_some_and(|(s, _)| *s == session) {
+        if !st.operates(session) {
             return Err(ProtocolError::new(
                 "read_only",
                 "you are an observer: only the operator chooses the input",
@@ -329,7 +332,7 @@ impl Desk {
                     && st.source == InputSource::ServerGamepad
                     && st.server_gamepad)
         } else {
-            st.operator.as_ref().is_some_and(|(s, _)| *s == session)
+            st.operates(session)
         }
     }
 
