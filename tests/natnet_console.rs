@@ -165,3 +165,65 @@ async fn captured_frames_localise_a_base_in_the_running_console() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn natnet_calibrate_prints_the_marker_offset() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let capture = std::fs::read(format!("{root}/{CAPTURE}")).expect("capture");
+    let (data_port, command_port) = (free_udp_port(), free_udp_port());
+    let dir = std::env::temp_dir().join(format!("coop-teleop-calib-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let file = dir.join("natnet.toml");
+    std::fs::write(&file, config(data_port, command_port)).expect("write config");
+    let stop = Arc::new(AtomicBool::new(false));
+    let sender = replay(capture, data_port, Arc::clone(&stop));
+    // The base frame is said to be 1 m ahead of the origin along x, turned 90 degrees.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        .args([
+            "natnet",
+            "calibrate",
+            "--config",
+            file.to_str().expect("path"),
+            "--unit",
+            "quad",
+            "--at",
+            "1,0,90",
+            "--seconds",
+            "0.6",
+        ])
+        .output()
+        .expect("run calibrate");
+    stop.store(true, Ordering::Relaxed);
+    sender.join().expect("sender");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // world_from_body p = (0.17445, 0.73430, 1.44713); base at (1, 0) facing +y:
+    // base_from_body p = R(-90 deg) * (p - (1, 0, 0)) = (0.73430, 0.82555, 1.44713).
+    let line = stdout.trim();
+    assert!(
+        line.starts_with("base_from_body = { p = [0.7343, 0.8256, 1.4471]"),
+        "{line}"
+    );
+    let missing = std::process::Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        .args([
+            "natnet",
+            "calibrate",
+            "--config",
+            file.to_str().expect("path"),
+            "--unit",
+            "nobody",
+            "--at",
+            "0,0,0",
+        ])
+        .output()
+        .expect("run");
+    assert!(
+        !missing.status.success()
+            && String::from_utf8_lossy(&missing.stderr).contains("no unit `nobody`")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

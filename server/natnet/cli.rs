@@ -26,6 +26,29 @@ pub enum NatnetCommand {
     Listen(ListenArgs),
     /// Decode raw NatNet packet files (one message per file, header included).
     Decode(DecodeArgs),
+    /// Measure a base's marker offset (`base_from_body`) with the robot at a known pose.
+    Calibrate(CalibrateArgs),
+}
+
+/// Options of `natnet calibrate`.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Place the robot so its base frame (the footprint centre on the floor, x forward) is at a known world pose, e.g. on a floor mark facing a taped line, keep it still, and run this. It samples the unit's rigid body through the console's own NatNet path (same up-axis conversion, same body mapping) and prints the `base_from_body` line for that unit's [unit.base] section."
+)]
+pub struct CalibrateArgs {
+    /// The console config (its `[localisation.natnet]` and the unit's rigid-body mapping are used).
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// The unit whose base to calibrate.
+    #[arg(long)]
+    unit: String,
+    /// Where the base frame is, in the world (motion-capture) frame: x,y in metres and yaw in
+    /// degrees, base on the floor and level.
+    #[arg(long, value_name = "X,Y,YAW_DEG", allow_hyphen_values = true)]
+    at: String,
+    /// How long to sample, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
 }
 
 /// Options of `natnet listen`. Unset options come from `--config`'s `[localisation.natnet]`, or
@@ -113,6 +136,7 @@ pub fn run(cmd: NatnetCommand) -> anyhow::Result<()> {
     match cmd {
         NatnetCommand::Listen(args) => listen(args),
         NatnetCommand::Decode(args) => decode(args),
+        NatnetCommand::Calibrate(args) => calibrate(args),
     }
 }
 
@@ -593,4 +617,69 @@ fn message_text(message: &Message, names: &HashMap<i32, String>) -> String {
         ),
         other => message_json(other, names),
     }
+}
+
+fn calibrate(args: CalibrateArgs) -> anyhow::Result<()> {
+    use crate::backend::{Clock, PoseSource};
+    use crate::system::System;
+    let world_from_base = super::calibrate::parse_at(&args.at)
+        .map_err(anyhow::Error::msg)
+        .context("--at")?;
+    let (config, system) = System::load(&args.config)?;
+    let unit = system
+        .units
+        .iter()
+        .find(|u| u.id == args.unit)
+        .with_context(|| format!("no unit `{}` in {}", args.unit, args.config.display()))?;
+    let base = unit
+        .base
+        .with_context(|| format!("unit `{}` has no base to calibrate", args.unit))?;
+    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 600.0) {
+        anyhow::bail!("--seconds must be between 0 and 600");
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let clock = Clock::start();
+    let mut poses = super::NatNetPoses::start(rt.handle(), &config, &system, clock)?;
+    let mut out = vec![None; system.m()];
+    let mut samples = Vec::new();
+    let mut last_stamp = f64::NEG_INFINITY;
+    eprintln!(
+        "sampling {} for {} s; keep the robot still",
+        system.bases[base].id, args.seconds
+    );
+    while clock.now() < args.seconds {
+        std::thread::sleep(Duration::from_millis(5));
+        poses.poses(clock.now(), &mut out);
+        if let Some(s) = out[base]
+            && s.stamp > last_stamp
+        {
+            last_stamp = s.stamp;
+            samples.push(s.pose);
+        }
+    }
+    let c = super::calibrate::calibrate(&world_from_base, &samples).with_context(|| {
+        format!(
+            "no valid pose of {}'s rigid body arrived ({}): check `coop-teleop natnet listen --config {}`",
+            args.unit,
+            poses.link(clock.now()).detail,
+            args.config.display()
+        )
+    })?;
+    eprintln!(
+        "{} samples, position spread {:.2} mm, orientation spread {:.2} deg",
+        c.samples,
+        c.position_spread * 1e3,
+        c.angle_spread.to_degrees()
+    );
+    if c.position_spread > 0.005 {
+        eprintln!(
+            "warning: the body moved during sampling (spread over 5 mm); repeat with the robot still"
+        );
+    }
+    println!("{}", super::calibrate::config_line(&c));
+    Ok(())
 }

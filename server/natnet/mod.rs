@@ -86,6 +86,7 @@ impl NatNetConfig {
     }
 }
 
+pub mod calibrate;
 pub mod cli;
 pub mod client;
 pub mod encode;
