@@ -1,0 +1,65 @@
+// help.js — the help overlay (Back on the gamepad, H or ? on the keyboard, the Help button):
+// the gamepad layout as currently mapped, the keyboard and on-screen layouts, and a short
+// reminder of the mode groups and the safety rules. Generated from layout.js and the settings.
+
+import { el } from './ui.js';
+import { ACTIONS, AXES, AXIS_LABELS, KEYBOARD, ONSCREEN, keyName } from './layout.js';
+import { bindingName } from './gamepad.js';
+
+function table(rows, head) {
+  return el('table', { class: 'help-table' },
+    el('thead', {}, el('tr', {}, ...head.map((h) => el('th', { text: h })))),
+    el('tbody', {}, ...rows.map(([a, b]) => el('tr', {}, el('td', { text: a }), el('td', { text: b })))));
+}
+
+export class Help {
+  constructor(root, settings) {
+    this.root = root;
+    this.settings = settings;
+    root.addEventListener('click', (e) => { if (e.target === root) this.hide(); });
+  }
+
+  render() {
+    const pad = this.settings.pad;
+    const padRows = [
+      ...AXES.map((a) => [bindingName(pad.axes[a]), AXIS_LABELS[a]]),
+      ...Object.entries(ACTIONS).map(([name, a]) => [bindingName(pad.buttons[name]), a.label]),
+    ];
+    const keyRows = [
+      ...AXES.map((a) => [`${KEYBOARD.axes[a].pos.map(keyName).join('/')} / ${KEYBOARD.axes[a].neg.map(keyName).join('/')}`, AXIS_LABELS[a]]),
+      ...Object.entries(ACTIONS).map(([name, a]) => [KEYBOARD.buttons[name].map(keyName).join(' · '), a.label]),
+      ...KEYBOARD.extra,
+    ];
+    const close = el('button', { type: 'button', class: 'btn help-close', id: 'help-close', on: { click: () => this.hide() } }, 'Close');
+    this.root.replaceChildren(el('div', { class: 'help-card', role: 'dialog', 'aria-label': 'Help' },
+      el('div', { class: 'help-head' }, el('h2', { text: 'Controls' }), close),
+      el('p', { class: 'help-lead' },
+        'Nothing moves unless the deadman is held (LB · Space · HOLD TO ENABLE). After connecting, after an e-stop reset and after a change of operator, release it once and press it again. ',
+        'Commands older than 0.2 s count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.'),
+      el('div', { class: 'help-grid' },
+        el('section', {}, el('h3', { text: `Gamepad (standard mapping, deadzone ${Math.round(this.settings.deadzone * 100)} %)` }), table(padRows, ['control', 'action'])),
+        el('section', {}, el('h3', { text: 'Keyboard (hold Space to enable)' }), table(keyRows, ['key', 'action'])),
+        el('section', {},
+          el('h3', { text: 'On screen (mouse, pen or touch)' }), table(ONSCREEN, ['control', 'action']),
+          el('h3', { text: 'Mode groups (paper, Table 1)' }),
+          table([
+            ['1', 'one arm (EE in world axes) or one base (body velocity)'],
+            ['2', 'one base moves, the object stays fixed in the world'],
+            ['3', 'one base moves and carries the object; the other arms follow'],
+            ['4', 'two or more arms move the object together'],
+            ['5', 'several bases move in formation carrying the object'],
+            ['6', 'several bases move in formation, the object stays fixed'],
+          ], ['group', 'what moves']),
+          el('p', { class: 'help-note', text: 'Direct selection: click a unit in the view or the unit list. Group 1: the clicked arm or base. Groups 2/3: its base. Groups 4–6: click to build a set (first picked base leads), then Apply. Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.' }))),
+    ));
+  }
+
+  toggle() { if (this.root.hidden) this.show(); else this.hide(); }
+
+  show() {
+    this.render();
+    this.root.hidden = false;
+  }
+
+  hide() { this.root.hidden = true; }
+}

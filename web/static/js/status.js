@@ -1,0 +1,153 @@
+// status.js — the status panel: connection and role, round-trip latency, observers, the
+// safety state (deadman, e-stop, watchdog, re-arm, freezes), tracking and link per base, which
+// part limits the motion and its margin, grasp strain, localisation, and (operator) the input
+// devices with the command rate actually sent.
+
+import { el, setText, num } from './ui.js';
+
+const LIMIT_UNITS = {
+  reach: 'm', speed: 'm/s', angular_speed: 'rad/s', base_velocity: '', base_accel: '', follower_speed: 'm/s',
+};
+
+class Row {
+  constructor(label, id) {
+    this.value = el('span', { class: 'st-value', id });
+    this.el = el('div', { class: 'st-row' }, el('span', { class: 'st-label', text: label }), this.value);
+  }
+
+  set(text, level = '') {
+    setText(this.value, text);
+    if (this.value.dataset.level !== level) this.value.dataset.level = level;
+  }
+}
+
+export class StatusPanel {
+  /** @param {{top: HTMLElement, bottom: HTMLElement}} root */
+  constructor(root) {
+    this.root = root;
+    this.rows = {};
+    const row = (key, label) => { this.rows[key] = new Row(label, `st-${key}`); return this.rows[key].el; };
+    this.tracking = el('div', { class: 'st-list', id: 'st-tracking' });
+    this.limits = el('div', { class: 'st-list', id: 'st-limits' });
+    this.freeze = el('div', { class: 'st-list', id: 'st-freeze' });
+    this.inputSection = el('section', { class: 'st-section', hidden: true },
+      el('h3', { text: 'Input' }),
+      row('source', 'Source'), row('gamepad', 'Gamepad'), row('rate', 'Commands sent'),
+      row('speed', 'Speed scale'), row('axes', 'Object axes'), row('sent', 'Last command'), row('stalls', 'Page stalls'));
+    const link = el('section', { class: 'st-section' },
+      el('h3', { text: 'Link' }),
+      row('conn', 'Connection'), row('role', 'Role'), row('latency', 'Round trip'),
+      row('observers', 'Observers'), row('operator', 'Operator'), row('view', 'View'));
+    const safety = el('section', { class: 'st-section' },
+      el('h3', { text: 'Safety' }),
+      row('deadman', 'Deadman'), row('estop', 'E-stop'), row('watchdog', 'Watchdog'),
+      row('rearm', 'Re-arm'), row('step', 'Step applied'),
+      el('div', { class: 'st-sub', text: 'Limits acting' }), this.limits, this.freeze);
+    const tracking = el('section', { class: 'st-section' },
+      el('h3', { text: 'Tracking' }),
+      row('localisation', 'Localisation'), this.tracking);
+    const object = el('section', { class: 'st-section' },
+      el('h3', { text: 'Object' }),
+      row('object', 'State'), row('strain', 'Grasp strain'));
+    // Safety and the object first; the unit list sits between (index.html), the rest below it.
+    root.top.replaceChildren(safety, object);
+    root.bottom.replaceChildren(tracking, link, this.inputSection);
+  }
+
+  /** @param {import('./connection.js').Connection} conn @param {string|null} uiRole */
+  showConnection(conn, uiRole, view) {
+    const r = this.rows;
+    if (view) r.view.set(`${Math.round(view.fps)} fps · ${Math.round(view.scale * 100)} % resolution`, view.fps < 8 ? 'warn' : '');
+    if (conn.status === 'open') r.conn.set('connected', 'ok');
+    else if (conn.status === 'connecting') r.conn.set('connecting…', 'warn');
+    else {
+      const wait = Math.max(0, (conn.retryAt - performance.now()) / 1000);
+      r.conn.set(`lost · retry in ${num(wait, 1)} s (attempt ${conn.attempt})`, 'danger');
+    }
+    r.role.set(uiRole ? uiRole.toUpperCase() : '—', uiRole === 'operator' ? 'ok' : 'muted');
+    const rtt = conn.rtt;
+    if (rtt.last === null || conn.status !== 'open') r.latency.set('—', 'muted');
+    else r.latency.set(`${num(rtt.last, 0)} ms (avg ${num(rtt.avg, 0)})`, rtt.avg > 150 ? 'warn' : 'ok');
+  }
+
+  /**
+   * @param {object} s state
+   * @param {object} ctx { mySession, local: {deadmanInput, paused} | null }
+   */
+  update(s, ctx) {
+    const r = this.rows;
+    const sf = s.safety;
+    r.observers.set(String(s.clients?.observers ?? '—'));
+    const op = s.operator ?? {};
+    if (!op.connected) r.operator.set('nobody operates', 'muted');
+    else if (op.session === ctx.mySession) r.operator.set('this page', 'ok');
+    else r.operator.set(`session ${op.session}`);
+
+    if (sf.deadman) r.deadman.set(sf.rearm ? 'HELD — not armed' : 'HELD · enabled', sf.rearm ? 'warn' : 'ok');
+    else if (ctx.local?.deadmanInput) r.deadman.set(ctx.local.paused ? 'held here · paused' : 'held here', 'warn');
+    else r.deadman.set('released', 'muted');
+    r.estop.set(sf.estop ? 'LATCHED' : 'clear', sf.estop ? 'danger' : 'ok');
+    r.watchdog.set(sf.watchdog ? (op.connected ? 'TRIPPED · commands late' : 'tripped · no commands') : 'ok',
+      sf.watchdog ? (op.connected ? 'warn' : 'muted') : 'ok');
+    if (!op.connected) r.rearm.set('— (no operator)', 'muted');
+    else r.rearm.set(sf.rearm ? 'release and press the deadman' : 'armed', sf.rearm ? 'warn' : 'ok');
+    const scale = Number.isFinite(sf.step_scale) ? sf.step_scale : 1;
+    r.step.set(`${Math.round(scale * 100)} %`, scale < 0.999 ? 'warn' : 'ok');
+
+    const limits = sf.limits ?? [];
+    const lkey = limits.map((l) => `${l.part}:${l.kind}:${num(l.margin, 3)}`).join('|');
+    if (this.lkey !== lkey) {
+      this.lkey = lkey;
+      this.limits.replaceChildren(...(limits.length
+        ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
+          el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${num(l.margin, 3)} ${LIMIT_UNITS[l.kind] ?? ''}`))
+        : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
+    }
+    const freeze = sf.freeze ?? [];
+    const fkey = freeze.map((f) => f.message).join('|');
+    if (this.fkey !== fkey) {
+      this.fkey = fkey;
+      this.freeze.replaceChildren(...freeze.map((f) => el('div', { class: 'st-item', dataset: { level: 'danger' }, text: `frozen: ${f.message}` })));
+    }
+
+    const loc = s.localisation;
+    if (loc) r.localisation.set(`${loc.up ? 'up' : 'DOWN'} · ${loc.detail ?? loc.kind}`, loc.up ? 'ok' : 'danger');
+    const bases = s.robots.filter((x) => x.base);
+    const tkey = bases.map((x) => `${x.id}:${x.base.tracked}:${x.base.link?.up}`).join('|');
+    if (this.tkey !== tkey) {
+      this.tkey = tkey;
+      this.tracking.replaceChildren(...(bases.length ? bases.map((x) => {
+        const ok = x.base.tracked;
+        const link = x.base.link?.up !== false;
+        return el('div', { class: 'st-item', dataset: { level: ok && link ? 'ok' : 'danger', base: x.id } },
+          el('b', { text: `${x.id}.base` }), ` ${ok ? 'tracked' : 'UNTRACKED'}${link ? '' : ' · link down'}`);
+      }) : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'no mobile bases' })]));
+    }
+    if (!sf.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
+
+    const o = s.object;
+    if (!o) {
+      r.object.set('none', 'muted');
+      r.strain.set('—', 'muted');
+    } else {
+      r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
+      const mm = o.grasp_strain * 1000;
+      const level = !o.held ? 'muted' : mm < 2 ? 'ok' : mm < 10 ? 'warn' : 'danger';
+      r.strain.set(`${num(mm, 2)} mm (${o.strain_source})`, level);
+    }
+  }
+
+  /** @param {object|null} info { source, pad, rate, speed, precision, axes, sent, serverPad } */
+  showInput(info) {
+    this.inputSection.hidden = !info;
+    if (!info) return;
+    const r = this.rows;
+    r.source.set(info.source === 'server_gamepad' ? 'server gamepad' : 'this browser', info.source === 'browser' ? 'ok' : 'warn');
+    r.gamepad.set(info.pad ? `${info.pad.slice(0, 34)}${info.pad.length > 34 ? '…' : ''}${info.standard ? '' : ' (non-standard!)'}` : 'none (keys / on-screen)', info.pad ? (info.standard ? 'ok' : 'warn') : 'muted');
+    r.rate.set(`${info.rate} Hz`, info.rate >= 40 ? 'ok' : 'warn');
+    r.speed.set(`${Math.round(info.speed * 100)} %${info.precision ? ' · precision ×0.25' : ''}`);
+    r.axes.set(`translate ${info.axes?.translation_axes ?? '—'} · rotate ${info.axes?.rotation_axes === 'local' ? 'object' : info.axes?.rotation_axes ?? '—'}`);
+    r.stalls.set(info.stalls ? `${info.stalls} commands zeroed (page too slow)` : 'none', info.stalls ? 'warn' : 'ok');
+    r.sent.set(`${info.sent.deadman ? 'enabled' : 'disabled'} [${info.sent.axes.map((v) => num(v, 2)).join(' ')}]`, info.sent.deadman ? 'ok' : 'muted');
+  }
+}

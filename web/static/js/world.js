@@ -1,0 +1,482 @@
+// world.js — what the 3D view shows, rebuilt from `hello.system` and moved by every `state`:
+// bases as boxes sized from the config with a heading arrow, arms as links mount → shoulder →
+// elbow → end effector, EE actual and target (ghost), the object sphere (diameter, centre,
+// axes, grasp points; a dashed preview while not held), followers' formation targets as ghost
+// boxes, reach shells, and a label per unit. Parts the current mode targets are cyan and tagged;
+// picked-but-not-applied parts violet; untracked and disconnected parts red and tagged.
+
+import * as THREE from 'three';
+import { axesTriad, linkMesh, setLink } from './view.js';
+import { el, num, setText, splitPart } from './ui.js';
+
+export const COLOURS = {
+  base: 0x344056, baseEdge: 0x7f8ea8, arm: 0x9aa7bf,
+  target: 0x22d3ee, pending: 0xc084fc, grasp: 0xfacc15, object: 0xff8a3d,
+  limit: 0xff4d5e, down: 0x5a2630, ghost: 0x9fe8ff,
+};
+
+function poseMatrix(pose, out = new THREE.Matrix4()) {
+  const [x, y, z] = pose.p;
+  const [qx, qy, qz, qw] = pose.q;
+  return out.compose(new THREE.Vector3(x, y, z), new THREE.Quaternion(qx, qy, qz, qw), new THREE.Vector3(1, 1, 1));
+}
+
+/** A two-point line (dashed if the material is) whose ends move in place, never reallocated. */
+function segment(material) {
+  const geo = new THREE.BufferGeometry();
+  geo.setAttribute('position', new THREE.Float32BufferAttribute(new Float32Array(6), 3));
+  geo.setAttribute('lineDistance', new THREE.Float32BufferAttribute(new Float32Array(2), 1));
+  const line = new THREE.Line(geo, material);
+  line.frustumCulled = false;
+  return line;
+}
+
+function setSegment(line, a, b) {
+  const pos = line.geometry.getAttribute('position');
+  pos.setXYZ(0, a.x, a.y, a.z);
+  pos.setXYZ(1, b.x, b.y, b.z);
+  pos.needsUpdate = true;
+  const dist = line.geometry.getAttribute('lineDistance');
+  dist.setX(1, a.distanceTo(b));
+  dist.needsUpdate = true;
+}
+
+function applyPose(obj, pose) {
+  obj.position.set(pose.p[0], pose.p[1], pose.p[2]);
+  obj.quaternion.set(pose.q[0], pose.q[1], pose.q[2], pose.q[3]);
+}
+
+/** A spherical shell band about the origin, cut to heights [hMin, hMax], axis +z. */
+function shellGeometry(radius, hMin, hMax) {
+  const c = (v) => Math.max(-1, Math.min(1, v / radius));
+  const t0 = Math.acos(c(hMax));
+  const t1 = Math.acos(c(hMin));
+  const geo = new THREE.SphereGeometry(radius, 28, 14, 0, Math.PI * 2, t0, Math.max(0.01, t1 - t0));
+  geo.rotateX(Math.PI / 2); // three's +y pole → +z
+  return geo;
+}
+
+function reachShell(reach) {
+  const g = new THREE.Group();
+  const [sx, sy, sz] = reach.shoulder;
+  const hMin = reach.z_min - sz;
+  const hMax = reach.z_max - sz;
+  const fill = new THREE.MeshBasicMaterial({ color: COLOURS.target, transparent: true, opacity: 0.03, side: THREE.DoubleSide, depthWrite: false });
+  const wire = new THREE.MeshBasicMaterial({ color: COLOURS.target, transparent: true, opacity: 0.13, wireframe: true, depthWrite: false });
+  for (const r of [reach.max_radius, reach.min_radius]) {
+    if (!(r > 0)) continue;
+    const geo = shellGeometry(r, hMin, hMax);
+    const a = new THREE.Mesh(geo, fill);
+    const b = new THREE.Mesh(geo, wire);
+    a.position.set(sx, sy, sz);
+    b.position.set(sx, sy, sz);
+    g.add(a, b);
+  }
+  g.userData.materials = [fill, wire];
+  g.visible = false;
+  return g;
+}
+
+function headingArrow(l, w, colour) {
+  const s = Math.min(l, w) * 0.42;
+  const shape = new THREE.Shape();
+  shape.moveTo(s * 0.9, 0);
+  shape.lineTo(-s * 0.5, s * 0.55);
+  shape.lineTo(-s * 0.25, 0);
+  shape.lineTo(-s * 0.5, -s * 0.55);
+  shape.closePath();
+  const mesh = new THREE.Mesh(new THREE.ShapeGeometry(shape), new THREE.MeshBasicMaterial({ color: colour }));
+  mesh.position.x = l * 0.12;
+  return mesh;
+}
+
+export class World {
+  /** @param {import('./view.js').View} view */
+  constructor(view) {
+    this.view = view;
+    this.root = new THREE.Group();
+    view.scene.add(this.root);
+    this.units = new Map();
+    this.fitted = false;
+  }
+
+  setSystem(system) {
+    this.root.clear();
+    this.view.clearLabels();
+    this.view.pickables = [];
+    this.units.clear();
+    this.fitted = false;
+    this.system = system;
+    for (const cfg of system.units) this.units.set(cfg.id, this.buildUnit(cfg));
+    this.buildObject();
+    this.view.requestRender();
+  }
+
+  buildUnit(cfg) {
+    const u = { id: cfg.id, cfg, base: null, arm: null };
+    const pickable = (mesh, part) => { mesh.userData.pick = { unit: cfg.id, part }; this.view.pickables.push(mesh); return mesh; };
+    if (cfg.base) {
+      const [l, w, h] = cfg.base.size;
+      const root = new THREE.Group();
+      const bodyMat = new THREE.MeshStandardMaterial({ color: COLOURS.base, roughness: 0.7, metalness: 0.1, transparent: true, opacity: 0.95 });
+      const geo = new THREE.BoxGeometry(l, w, h);
+      const body = pickable(new THREE.Mesh(geo, bodyMat), 'base');
+      body.position.z = h / 2;
+      const edgeMat = new THREE.LineBasicMaterial({ color: COLOURS.baseEdge });
+      const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geo), edgeMat);
+      edges.position.z = h / 2;
+      const arrow = headingArrow(l, w, 0xe6ebf5);
+      arrow.position.z = h + 0.003;
+      const bumper = new THREE.Mesh(new THREE.BoxGeometry(0.025, w * 0.9, h * 0.5), new THREE.MeshBasicMaterial({ color: 0xe6ebf5 }));
+      bumper.position.set(l / 2 + 0.012, 0, h * 0.55);
+      root.add(body, edges, arrow, bumper);
+      if (cfg.base.kind === 'legged') {
+        // Four short legs under the body outline make a quadruped readable at a glance.
+        const legMat = new THREE.MeshStandardMaterial({ color: 0x59667f });
+        for (const sx of [-1, 1]) for (const sy of [-1, 1]) {
+          const leg = linkMesh(0.02, legMat);
+          setLink(leg, new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, 0), new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, h * 0.5));
+          root.add(leg);
+        }
+      }
+      const ghostMat = new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.06, gapSize: 0.04, transparent: true, opacity: 0.85 });
+      const ghost = new THREE.LineSegments(new THREE.EdgesGeometry(geo), ghostMat);
+      ghost.computeLineDistances();
+      const ghostRoot = new THREE.Group();
+      ghost.position.z = h / 2;
+      const ghostArrow = headingArrow(l, w, COLOURS.ghost);
+      ghostArrow.material.transparent = true;
+      ghostArrow.material.opacity = 0.5;
+      ghostArrow.position.z = h + 0.003;
+      ghostRoot.add(ghost, ghostArrow);
+      ghostRoot.visible = false;
+      const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.05, gapSize: 0.05 }));
+      tether.visible = false;
+      this.root.add(root, ghostRoot, tether);
+      u.base = { root, body, bodyMat, edgeMat, ghostRoot, tether, size: cfg.base.size, matrix: new THREE.Matrix4(), known: false };
+    }
+    if (cfg.arm) {
+      const a = cfg.arm;
+      const mat = new THREE.MeshStandardMaterial({ color: COLOURS.arm, roughness: 0.45, metalness: 0.3 });
+      const g = new THREE.Group();
+      const links = [linkMesh(0.04, mat), linkMesh(0.032, mat), linkMesh(0.026, mat)].map((m) => pickable(m, 'arm'));
+      const joints = [0.055, 0.045].map((r) => pickable(new THREE.Mesh(new THREE.SphereGeometry(r, 16, 12), mat), 'arm'));
+      const mountDisc = pickable(new THREE.Mesh(new THREE.CylinderGeometry(0.07, 0.07, 0.025, 20), mat), 'arm');
+      mountDisc.rotation.x = Math.PI / 2;
+      const ee = pickable(new THREE.Mesh(new THREE.SphereGeometry(0.035, 16, 12), new THREE.MeshStandardMaterial({ color: 0xffffff, emissive: 0x333333 })), 'arm');
+      const eeAxes = axesTriad(0.13, 0.006);
+      const targetMat = new THREE.MeshBasicMaterial({ color: COLOURS.ghost, wireframe: true, transparent: true, opacity: 0.7 });
+      const target = new THREE.Mesh(new THREE.SphereGeometry(0.05, 12, 8), targetMat);
+      const targetAxes = axesTriad(0.1, 0.004, 0.45);
+      const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.02, gapSize: 0.015 }));
+      g.add(...links, ...joints, mountDisc, ee, eeAxes, target, targetAxes, tether);
+      let pedestal = null;
+      if (a.mount.world_from_mount) {
+        pedestal = new THREE.Mesh(new THREE.CylinderGeometry(0.09, 0.12, 1, 20), new THREE.MeshStandardMaterial({ color: 0x2b3447, roughness: 0.8 }));
+        pickable(pedestal, 'arm');
+        g.add(pedestal);
+      }
+      const shell = reachShell(a.reach);
+      this.root.add(g, shell);
+      const local = a.mount.base_from_mount ?? a.mount.world_from_mount;
+      u.arm = {
+        g, mat, links, joints, mountDisc, ee, eeAxes, target, targetMat, targetAxes, tether, pedestal, shell,
+        fixed: Boolean(a.mount.world_from_mount), mountLocal: poseMatrix(local), reach: a.reach,
+        mount: new THREE.Matrix4(), eePos: null,
+      };
+    }
+    u.labelName = el('b', { text: cfg.id });
+    u.labelTags = el('span', { class: 'tags' });
+    u.label = el('div', { class: 'label3d', dataset: { unit: cfg.id } }, u.labelName, u.labelTags);
+    u.anchor = new THREE.Vector3();
+    u.anchorOk = false;
+    this.view.addLabel(u.label, () => (u.anchorOk ? u.anchor : null));
+    return u;
+  }
+
+  buildObject() {
+    const g = new THREE.Group();
+    const mat = new THREE.MeshStandardMaterial({ color: COLOURS.object, transparent: true, opacity: 0.32, roughness: 0.3, depthWrite: false });
+    const sphere = new THREE.Mesh(new THREE.SphereGeometry(1, 40, 24), mat);
+    const wireMat = new THREE.MeshBasicMaterial({ color: COLOURS.object, wireframe: true, transparent: true, opacity: 0.35 });
+    const wire = new THREE.Mesh(new THREE.SphereGeometry(1, 16, 10), wireMat);
+    const ball = new THREE.Group();
+    ball.add(sphere, wire);
+    const centre = new THREE.Mesh(new THREE.SphereGeometry(0.018, 12, 8), new THREE.MeshBasicMaterial({ color: 0xffffff }));
+    const axes = new THREE.Group();
+    g.add(ball, centre, axes);
+    this.root.add(g);
+    const graspMat = new THREE.MeshStandardMaterial({ color: COLOURS.grasp, emissive: 0x6b5200 });
+    const graspLineMat = new THREE.LineBasicMaterial({ color: COLOURS.grasp, transparent: true, opacity: 0.8 });
+    const graspGroup = new THREE.Group();
+    const graspGeo = new THREE.SphereGeometry(0.028, 14, 10);
+    const graspPool = new Map();
+    for (const u of this.system.units) {
+      if (!u.arm) continue;
+      const dot = new THREE.Mesh(graspGeo, graspMat);
+      const line = segment(graspLineMat);
+      graspGroup.add(dot, line);
+      graspPool.set(u.arm.id, { dot, line });
+    }
+    this.root.add(graspGroup);
+    const label = el('div', { class: 'label3d label-object' });
+    this.object = { g, ball, mat, wireMat, axes, axesFor: 0, graspGroup, graspPool, label, anchor: new THREE.Vector3(), shown: false };
+    this.view.addLabel(label, () => (this.object.shown ? this.object.anchor : null));
+    g.visible = false;
+  }
+
+  /**
+   * @param {object} s the `state` message
+   * @param {object} ui { pending: string[] (part ids), showReach, showLabels }
+   */
+  update(s, ui) {
+    if (!this.system) return;
+    const mode = s.mode;
+    const targets = new Set(mode.targets);
+    const grasp = new Set(mode.grasp ?? []);
+    const pending = new Set(ui.pending ?? []);
+    const cooperative = mode.group >= 2;
+    const limiting = new Map();
+    for (const l of s.safety.limits ?? []) if (!limiting.has(l.part)) limiting.set(l.part, l);
+    const robots = new Map(s.robots.map((r) => [r.id, r]));
+    const involvedArms = this.involvedArms(mode, grasp);
+    const box = new THREE.Box3();
+    for (const u of this.units.values()) {
+      const r = robots.get(u.id);
+      const tags = [];
+      let baseMatrix = null;
+      u.anchorOk = false;
+      if (u.base) {
+        const b = r?.base;
+        const partId = u.cfg.base.id;
+        const isTarget = targets.has(partId);
+        const pendingIdx = ui.pending?.indexOf(partId) ?? -1;
+        const known = Boolean(b?.pose);
+        u.base.root.visible = known;
+        if (known) {
+          applyPose(u.base.root, b.pose);
+          u.base.root.updateMatrixWorld();
+          baseMatrix = u.base.root.matrixWorld;
+          const [l, w, h] = u.base.size;
+          for (const [sx, sy] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
+            box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, h).applyMatrix4(baseMatrix));
+          }
+          u.anchor.set(b.pose.p[0], b.pose.p[1], b.pose.p[2] + u.base.size[2] + 0.28);
+          u.anchorOk = true;
+        }
+        const untracked = b && !b.tracked;
+        const down = b && b.link && !b.link.up;
+        const limited = limiting.get(partId);
+        let colour = COLOURS.base;
+        let edge = COLOURS.baseEdge;
+        if (isTarget) { colour = 0x0e5563; edge = COLOURS.target; }
+        if (pendingIdx >= 0) { colour = 0x3b2a5c; edge = COLOURS.pending; }
+        if (down) { colour = COLOURS.down; edge = COLOURS.limit; }
+        if (untracked) edge = COLOURS.limit;
+        if (limited) edge = COLOURS.limit;
+        u.base.bodyMat.color.setHex(colour);
+        u.base.bodyMat.opacity = untracked ? 0.35 : 0.95;
+        u.base.edgeMat.color.setHex(edge);
+        if (isTarget) {
+          if (mode.group >= 5) tags.push([mode.leader === partId ? 'LEADER' : 'FOLLOWER', 'target']);
+          else tags.push(['BASE', 'target']);
+        }
+        if (pendingIdx >= 0) tags.push([mode.group >= 5 && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
+        if (untracked) tags.push(['UNTRACKED', 'danger']);
+        if (down) tags.push(['BASE LINK DOWN', 'danger']);
+        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')}`, 'danger']);
+        const ft = b?.formation_target;
+        u.base.ghostRoot.visible = Boolean(ft);
+        u.base.tether.visible = Boolean(ft && known);
+        if (ft) {
+          applyPose(u.base.ghostRoot, ft);
+          if (known) {
+            setSegment(u.base.tether, new THREE.Vector3(...b.pose.p), new THREE.Vector3(...ft.p));
+          }
+        }
+      }
+      if (u.arm) {
+        const a = r?.arm;
+        const partId = u.cfg.arm.id;
+        const isTarget = targets.has(partId);
+        const pendingIdx = ui.pending?.indexOf(partId) ?? -1;
+        const A = u.arm;
+        let mountOk = true;
+        if (A.fixed) A.mount.copy(A.mountLocal);
+        else if (baseMatrix) A.mount.multiplyMatrices(baseMatrix, A.mountLocal);
+        else mountOk = false;
+        const mountPos = new THREE.Vector3().setFromMatrixPosition(A.mount);
+        const shoulder = new THREE.Vector3(...A.reach.shoulder).applyMatrix4(A.mount);
+        const eeOk = Boolean(a?.ee);
+        const eePos = eeOk ? new THREE.Vector3(...a.ee.p) : null;
+        A.g.visible = mountOk || eeOk;
+        for (const m of [...A.links, ...A.joints, A.mountDisc]) m.visible = mountOk;
+        if (A.pedestal) {
+          setLink(A.pedestal, new THREE.Vector3(mountPos.x, mountPos.y, 0), mountPos);
+          A.pedestal.scale.x = A.pedestal.scale.z = 1;
+        }
+        if (mountOk) {
+          A.mountDisc.position.copy(mountPos);
+          A.mountDisc.quaternion.setFromRotationMatrix(A.mount).multiply(new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(1, 0, 0), Math.PI / 2));
+          setLink(A.links[0], mountPos, shoulder);
+          A.joints[0].position.copy(shoulder);
+          const end = eePos ?? shoulder.clone().add(new THREE.Vector3(0, 0, 0.2));
+          const elbow = this.elbow(shoulder, end, A.reach.max_radius / 2, A.mount);
+          A.joints[1].position.copy(elbow);
+          setLink(A.links[1], shoulder, elbow);
+          setLink(A.links[2], elbow, end);
+          box.expandByPoint(mountPos);
+          if (A.fixed || !u.anchorOk) {
+            u.anchor.copy(mountPos).add(new THREE.Vector3(0, 0, 0.35));
+            u.anchorOk = true;
+          }
+        }
+        A.ee.visible = eeOk;
+        A.eeAxes.visible = eeOk;
+        if (eeOk) {
+          applyPose(A.ee, a.ee);
+          applyPose(A.eeAxes, a.ee);
+          box.expandByPoint(eePos);
+        }
+        const tOk = Boolean(a?.target);
+        A.target.visible = tOk;
+        A.targetAxes.visible = tOk;
+        A.tether.visible = tOk && eeOk;
+        if (tOk) {
+          applyPose(A.target, a.target);
+          applyPose(A.targetAxes, a.target);
+          if (eeOk) {
+            setSegment(A.tether, eePos, new THREE.Vector3(...a.target.p));
+          }
+        }
+        const down = a && a.link && !a.link.up;
+        const limited = limiting.get(partId);
+        let colour = COLOURS.arm;
+        if (cooperative && grasp.has(partId)) colour = 0xd9b45a;
+        if (isTarget) colour = COLOURS.target;
+        if (pendingIdx >= 0) colour = COLOURS.pending;
+        if (limited) colour = COLOURS.limit;
+        if (down) colour = COLOURS.down;
+        A.mat.color.setHex(colour);
+        A.mat.emissive.setHex(isTarget || pendingIdx >= 0 ? 0x0a3440 : 0x000000);
+        A.targetMat.color.setHex(isTarget ? COLOURS.target : COLOURS.ghost);
+        if (isTarget) tags.push(['ARM', 'target']);
+        else if (cooperative && grasp.has(partId)) tags.push(['GRASP', 'grasp']);
+        if (pendingIdx >= 0) tags.push([`PICK ${pendingIdx + 1}`, 'pending']);
+        if (down) tags.push(['ARM LINK DOWN', 'danger']);
+        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${num(limited.margin, 3)}`, 'danger']);
+        const reachLimited = limited?.kind === 'reach';
+        const showShell = mountOk && ((ui.showReach && involvedArms.has(partId)) || reachLimited);
+        A.shell.visible = showShell;
+        if (showShell) {
+          A.shell.position.setFromMatrixPosition(A.mount);
+          A.shell.quaternion.setFromRotationMatrix(A.mount);
+          const c = reachLimited ? COLOURS.limit : COLOURS.target;
+          for (const m of A.shell.userData.materials) m.color.setHex(c);
+        }
+        A.eePos = eePos;
+      }
+      this.showTags(u, tags, targets, pending, ui.showLabels);
+    }
+    this.updateObject(s.object, robots, ui.showLabels);
+    if (!this.fitted && !box.isEmpty()) {
+      this.fitted = true;
+      this.bounds = box.clone();
+      const extent = Math.max(Math.abs(box.min.x), Math.abs(box.max.x), Math.abs(box.min.y), Math.abs(box.max.y));
+      this.view.setFloor(Math.max(8, 2 * Math.ceil(extent + 2)));
+      this.view.fit(box);
+    }
+    this.lastBox = box;
+    this.view.requestRender();
+  }
+
+  /** Arms whose reach matters in this mode (reach shells "on request"). */
+  involvedArms(mode, grasp) {
+    const out = new Set();
+    if (mode.group === 1) {
+      for (const t of mode.targets) {
+        const { unit, part } = splitPart(t);
+        const cfg = this.units.get(unit)?.cfg;
+        if (part === 'arm') out.add(t);
+        else if (cfg?.arm) out.add(cfg.arm.id);
+      }
+    } else if (mode.group === 4) {
+      for (const t of mode.targets) out.add(t);
+    } else {
+      for (const g of grasp) out.add(g);
+    }
+    return out;
+  }
+
+  /** A plausible elbow for a two-link drawing of the arm (links of length L, elbow up). */
+  elbow(shoulder, ee, L, mount) {
+    const d = new THREE.Vector3().subVectors(ee, shoulder);
+    const len = d.length();
+    const mid = shoulder.clone().addScaledVector(d, 0.5);
+    if (len < 1e-6) return mid.add(new THREE.Vector3(0, 0, L));
+    d.divideScalar(len);
+    const up = new THREE.Vector3(0, 0, 1);
+    const perp = up.clone().addScaledVector(d, -up.dot(d));
+    if (perp.lengthSq() < 1e-6) perp.setFromMatrixColumn(mount, 0).addScaledVector(d, -perp.dot(d));
+    perp.normalize();
+    const h = len < 2 * L ? Math.sqrt(L * L - (len / 2) ** 2) : 0;
+    return mid.addScaledVector(perp, h);
+  }
+
+  showTags(u, tags, targets, pending, showLabels) {
+    const key = tags.map((t) => t.join(':')).join('|');
+    if (u.tagKey !== key) {
+      u.tagKey = key;
+      u.labelTags.replaceChildren(...tags.map(([text, kind]) => el('span', { class: `tag tag-${kind}`, text })));
+    }
+    const isTarget = tags.some((t) => t[1] === 'target');
+    u.label.classList.toggle('is-target', isTarget);
+    u.label.classList.toggle('is-pending', tags.some((t) => t[1] === 'pending'));
+    u.label.classList.toggle('is-danger', tags.some((t) => t[1] === 'danger'));
+    // With labels off, targeted and troubled units keep theirs: the mode must stay unmistakable.
+    u.label.hidden = !showLabels && tags.length === 0;
+  }
+
+  updateObject(o, robots, showLabels) {
+    const O = this.object;
+    const visible = Boolean(o && o.diameter > 0);
+    O.g.visible = visible;
+    O.graspGroup.visible = visible;
+    O.shown = visible;
+    if (!visible) { O.label.hidden = true; return; }
+    O.label.hidden = false;
+    const r = o.diameter / 2;
+    O.g.position.set(...o.center);
+    O.g.quaternion.set(...o.q);
+    O.ball.scale.setScalar(r);
+    O.mat.opacity = o.held ? 0.34 : 0.1;
+    O.wireMat.opacity = o.held ? 0.35 : 0.5;
+    O.wireMat.color.setHex(o.held ? COLOURS.object : 0x9aa7bf);
+    if (Math.abs(O.axesFor - o.diameter) > 0.01 * o.diameter) {
+      O.axes.clear();
+      O.axes.add(axesTriad(r * 1.35, Math.max(0.004, r * 0.025)));
+      O.axesFor = o.diameter;
+    }
+    // Grasp points: where the grasping arms' end effectors are.
+    const centre = new THREE.Vector3(...o.center);
+    const grasping = new Set(o.grasp ?? []);
+    for (const [id, { dot, line }] of O.graspPool) {
+      const ee = grasping.has(id) ? robots.get(splitPart(id).unit)?.arm?.ee : null;
+      dot.visible = line.visible = Boolean(ee);
+      if (!ee) continue;
+      const p = new THREE.Vector3(...ee.p);
+      dot.position.copy(p);
+      setSegment(line, centre, p);
+    }
+    O.anchor.set(o.center[0], o.center[1], o.center[2] + r + 0.12);
+    const strain = Number.isFinite(o.grasp_strain) ? ` · strain ${num(o.grasp_strain * 1000, 1)} mm` : '';
+    setText(O.label, o.held ? `object ⌀ ${num(o.diameter, 3)} m${strain}` : `object preview ⌀ ${num(o.diameter, 3)} m (not held)`);
+    O.label.classList.toggle('is-preview', !o.held);
+    O.label.hidden = !showLabels && !o.held;
+  }
+
+  /** The current bounds of everything (for "fit"). */
+  fitAll() {
+    if (this.lastBox && !this.lastBox.isEmpty()) this.view.fit(this.lastBox);
+  }
+}
