@@ -1,0 +1,113 @@
+//! The web console in a real browser: starts the real `coop-teleop` binary on a free port and
+//! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir>` (headless Chromium through
+//! playwright-core), which loads the operator and observer pages and checks them end to end.
+//! Needs Node.js, `web/node_modules` (the build script runs `npm ci`) and Chromium (`CHROMIUM`
+//! or `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
+//! The operator view's screenshot is kept as `tests/artifacts/operator-view.png`.
+
+mod common;
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The whole browser run; browser.mjs itself takes well under a minute.
+const NODE_TIMEOUT: Duration = Duration::from_secs(180);
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn chromium() -> PathBuf {
+    let path = std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    assert!(
+        path.exists(),
+        "Chromium not found at {}: the browser test needs it. Install it \
+         (`apt-get install -y chromium`) or point CHROMIUM at a Chromium binary.",
+        path.display()
+    );
+    path
+}
+
+fn node_ok(root: &Path) {
+    let version = Command::new("node").arg("--version").output();
+    assert!(
+        version.as_ref().is_ok_and(|o| o.status.success()),
+        "Node.js (`node`) is needed to drive the browser test: install Node.js 18 or newer"
+    );
+    assert!(
+        root.join("web/node_modules/playwright-core/package.json")
+            .exists(),
+        "web/node_modules/playwright-core is missing: run `npm ci` in web/ (the build script \
+         does this when npm is available)"
+    );
+}
+
+#[test]
+fn web_console_in_headless_chromium() {
+    let root = root();
+    let chromium = chromium();
+    node_ok(&root);
+    // The real binary on a free port (`serve --bind 127.0.0.1:0 --operator-token …`, address
+    // read from its `listening on` line), killed on drop — also when this test fails.
+    let server = common::Server::start_with(&["serve"]);
+    let base = server.url("");
+    let token = common::TOKEN;
+    let artifacts = root.join("tests/artifacts");
+    std::fs::create_dir_all(&artifacts).expect("create tests/artifacts");
+
+    let mut node = Command::new("node")
+        .arg(root.join("web/tests/browser.mjs"))
+        .args([base.as_str(), token])
+        .arg(&artifacts)
+        .current_dir(root.join("web"))
+        .env("CHROMIUM", &chromium)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run node web/tests/browser.mjs");
+    let mut out = node.stdout.take().expect("node stdout");
+    let mut err = node.stderr.take().expect("node stderr");
+    let out_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let err_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = node.try_wait().expect("wait for node") {
+            break Some(status);
+        }
+        if started.elapsed() > NODE_TIMEOUT {
+            let _ = node.kill();
+            let _ = node.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let stdout = out_reader.join().unwrap_or_default();
+    let stderr = err_reader.join().unwrap_or_default();
+    drop(server);
+    match status {
+        Some(s) if s.success() => {
+            print!("{stdout}");
+            assert!(
+                artifacts.join("operator-view.png").exists(),
+                "the operator view screenshot was not written"
+            );
+        }
+        Some(s) => panic!("browser checks failed ({s}):\n{stdout}\n{stderr}"),
+        None => panic!(
+            "browser checks did not finish within {} s:\n{stdout}\n{stderr}",
+            NODE_TIMEOUT.as_secs()
+        ),
+    }
+}
