@@ -102,7 +102,7 @@ export class PendingBar {
     const what = g === 4 ? 'arms' : 'bases';
     const p = this.sel.group === g ? this.sel.pending : [];
     if (p.length === 0) {
-      setText(this.text, `Direct selection: click ${what} in the view or the list to pick a set of two or more${g >= 5 ? ' (the first picked leads)' : ''}, then Apply`);
+      setText(this.text, `Pick ${what} (two or more${g >= 5 ? ', first leads' : ''}) in the view or list, then Apply`);
     } else {
       setText(this.text, `Picked ${p.length} ${what}: ${p.join(', ')}${g >= 5 ? ` — ${p[0]} leads` : ''}${p.length < 2 ? ' — pick at least one more' : ''}`);
     }
