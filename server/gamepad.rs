@@ -267,6 +267,7 @@ fn run(deadzone: f64, desk: &Desk, clock: Clock, stop: &AtomicBool) {
             continue;
         };
         let (axes, deadman, events) = mapper.map(&read(&pad));
+        desk.set_gamepad_scale(mapper.scale);
         seq += 1;
         desk.gamepad_command(OperatorCommand {
             seq,

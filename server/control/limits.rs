@@ -22,12 +22,26 @@ pub enum LimitKind {
     Speed,
     /// An arm target would turn faster than the arm's angular speed; margin in rad/s.
     AngularSpeed,
-    /// A base velocity was capped by the base's limits; margin in the same units (m/s or rad/s).
+    /// A base velocity was capped by the base's limits; margin as a fraction of the limit of
+    /// the worst axis (−0.5: asked for 1.5 times the limit).
     BaseVelocity,
-    /// A base acceleration was capped; margin in m/s² or rad/s².
+    /// A base acceleration was capped; margin as a fraction of the limit of the worst axis.
     BaseAccel,
-    /// A follower could not keep formation at the leader's requested speed; margin in m/s.
+    /// A follower could not keep formation at the leader's requested speed; margin as a
+    /// fraction of the follower's limit of the worst axis.
     FollowerSpeed,
+}
+
+impl LimitKind {
+    /// The unit of the margin: "m", "m/s", "rad/s" or "fraction" (of the limit).
+    pub fn unit(self) -> &'static str {
+        match self {
+            LimitKind::Reach => "m",
+            LimitKind::Speed => "m/s",
+            LimitKind::AngularSpeed => "rad/s",
+            LimitKind::BaseVelocity | LimitKind::BaseAccel | LimitKind::FollowerSpeed => "fraction",
+        }
+    }
 }
 
 /// A limit acting on this tick.
@@ -42,17 +56,17 @@ pub struct Limit {
 }
 
 /// Scales `v` uniformly (keeping its direction and turning radius) so no axis exceeds `max`.
-/// Returns the scaled velocity and, if it had to scale, the margin of the worst axis.
+/// Returns the scaled velocity and, if it had to scale, the margin of the worst axis as a
+/// fraction of its limit (negative).
 pub fn cap_velocity(v: BaseVelocity, max: BaseVelocity) -> (BaseVelocity, Option<f64>) {
     let req = v.to_array();
     let lim = max.to_array();
     let mut k: f64 = 1.0;
     let mut margin = f64::INFINITY;
     for (r, l) in req.iter().zip(lim.iter()) {
-        let over = r.abs() - l;
-        if over > 0.0 {
+        if r.abs() > *l {
             k = k.min(if *l > 0.0 { l / r.abs() } else { 0.0 });
-            margin = margin.min(-over);
+            margin = margin.min(if *l > 0.0 { 1.0 - r.abs() / l } else { -1.0 });
         }
     }
     if k < 1.0 {
@@ -64,7 +78,7 @@ pub fn cap_velocity(v: BaseVelocity, max: BaseVelocity) -> (BaseVelocity, Option
 
 /// Limits the change from `previous` to `request` over `dt` to `max_accel` per axis. Slowing down
 /// (towards zero, same sign) is never limited: a stop is never delayed. Returns the limited
-/// velocity and, if it had to limit, the margin of the worst axis (m/s² or rad/s²).
+/// velocity and, if it had to limit, the margin of the worst axis as a fraction of its limit.
 pub fn limit_acceleration(
     request: BaseVelocity,
     previous: BaseVelocity,
@@ -87,7 +101,11 @@ pub fn limit_acceleration(
         let delta = r[i] - from;
         if delta.abs() > step {
             out[i] = from + step.copysign(delta);
-            let m = a[i] - delta.abs() / dt.max(1e-9);
+            let m = if a[i] > 0.0 {
+                1.0 - delta.abs() / dt.max(1e-9) / a[i]
+            } else {
+                -1.0
+            };
             margin = Some(margin.map_or(m, |x: f64| x.min(m)));
         } else {
             out[i] = r[i];

@@ -938,7 +938,7 @@ impl StepModel<'_> {
                         limits.push(Limit {
                             part: Part::Base(b),
                             kind: LimitKind::FollowerSpeed,
-                            margin: max - r,
+                            margin: if max > 0.0 { 1.0 - r / max } else { -1.0 },
                         });
                     }
                 }

@@ -48,6 +48,8 @@ pub struct OperatorInfo {
     pub source: InputSource,
     /// A gamepad is plugged into the server machine.
     pub server_gamepad: bool,
+    /// That gamepad's speed scale (0.1 to 1, changed with its D-pad), when it is plugged in.
+    pub server_gamepad_scale: Option<f64>,
 }
 
 #[derive(Debug, Default)]
@@ -58,6 +60,7 @@ struct State {
     changed_tick: u64,
     source: InputSource,
     server_gamepad: bool,
+    server_gamepad_scale: f64,
 }
 
 impl State {
@@ -217,6 +220,11 @@ impl Desk {
         self.state().gamepad = Some((command, tick));
     }
 
+    /// Records the server gamepad's speed scale (for the UI).
+    pub fn set_gamepad_scale(&self, scale: f64) {
+        self.state().server_gamepad_scale = scale;
+    }
+
     /// Records whether a gamepad is plugged into the server machine.
     pub fn set_server_gamepad(&self, present: bool) {
         let mut st = self.state();
@@ -272,6 +280,13 @@ impl Desk {
             changed_tick: st.changed_tick,
             source: st.source,
             server_gamepad: st.server_gamepad,
+            server_gamepad_scale: st
+                .server_gamepad
+                .then_some(if st.server_gamepad_scale > 0.0 {
+                    st.server_gamepad_scale
+                } else {
+                    1.0
+                }),
         };
         (input, info)
     }

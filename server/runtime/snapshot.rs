@@ -171,6 +171,7 @@ struct LimitJson {
     part: String,
     kind: LimitKind,
     margin: f64,
+    unit: &'static str,
 }
 
 #[derive(Serialize)]
@@ -255,7 +256,13 @@ impl Snapshot {
             index: info.index,
             group_index: info.group_index,
             group_count: info.group_count,
-            leader: out.mode.leader().map(|b| system.bases[b].id.clone()),
+            leader: out
+                .mode
+                .group
+                .cooperative()
+                .then(|| out.mode.leader())
+                .flatten()
+                .map(|b| system.bases[b].id.clone()),
             grasp: arms_of(out.object.as_ref().map_or(0, |o| o.grasp)),
         };
         let robots = system
@@ -317,6 +324,7 @@ impl Snapshot {
                     part: system.part_id(l.part).to_string(),
                     kind: l.kind,
                     margin: l.margin,
+                    unit: l.kind.unit(),
                 })
                 .collect(),
             freeze: out.freeze.iter().map(|f| freeze_json(system, f)).collect(),
