@@ -28,6 +28,26 @@ pub enum NatnetCommand {
     Decode(DecodeArgs),
     /// Measure a base's marker offset (`base_from_body`) with the robot at a known pose.
     Calibrate(CalibrateArgs),
+    /// Find the Motive servers on the network (NAT_DISCOVERY broadcast to the command port).
+    Discover(DiscoverArgs),
+}
+
+/// Options of `natnet discover`.
+#[derive(Debug, Args)]
+pub struct DiscoverArgs {
+    /// Local interface address to send from (the mocap network's). Default 0.0.0.0.
+    #[arg(long, default_value = "0.0.0.0")]
+    local: std::net::Ipv4Addr,
+    /// Where to send the discovery: the broadcast address (or a server's address) and the
+    /// command port.
+    #[arg(long, default_value = "255.255.255.255:1510")]
+    to: std::net::SocketAddrV4,
+    /// How long to wait for answers, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    wait: f64,
+    /// Print one JSON object per server.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Options of `natnet calibrate`.
@@ -137,6 +157,7 @@ pub fn run(cmd: NatnetCommand) -> anyhow::Result<()> {
         NatnetCommand::Listen(args) => listen(args),
         NatnetCommand::Decode(args) => decode(args),
         NatnetCommand::Calibrate(args) => calibrate(args),
+        NatnetCommand::Discover(args) => discover(args),
     }
 }
 
@@ -681,5 +702,56 @@ fn calibrate(args: CalibrateArgs) -> anyhow::Result<()> {
         );
     }
     println!("{}", super::calibrate::config_line(&c));
+    Ok(())
+}
+
+fn discover(args: DiscoverArgs) -> anyhow::Result<()> {
+    if !(args.wait.is_finite() && args.wait > 0.0 && args.wait <= 60.0) {
+        anyhow::bail!("--wait must be between 0 and 60 seconds");
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let found = rt.block_on(super::discover::discover(
+        args.local,
+        args.to,
+        Duration::from_secs_f64(args.wait),
+    ))?;
+    if found.is_empty() {
+        anyhow::bail!(
+            "no Motive answered a discovery sent to {} within {} s: check that streaming is on in Motive, \
+             that this machine is on the mocap network (--local), and that UDP port 1510 is not firewalled",
+            args.to,
+            args.wait
+        );
+    }
+    for f in &found {
+        let i = &f.info;
+        if args.json {
+            let mut v = server_info_json(i);
+            v["address"] = serde_json::Value::from(f.addr.ip().to_string());
+            println!("{v}");
+        } else {
+            let conn = i
+                .connection
+                .map(|c| {
+                    format!(
+                        ", data port {}, {} {}",
+                        c.data_port,
+                        if c.multicast { "multicast" } else { "unicast" },
+                        c.multicast_group
+                    )
+                })
+                .unwrap_or_default();
+            println!(
+                "{}  {} {} streaming NatNet {}{conn}",
+                f.addr.ip(),
+                i.app_name,
+                wire::version_string(i.app_version),
+                wire::version_string(i.natnet_version)
+            );
+        }
+    }
     Ok(())
 }

@@ -631,10 +631,10 @@ impl NatNetClient {
     }
 }
 
-/// The CONNECT this client sends: "coop-teleop", NatNet 4.3 (the newest layout it decodes),
-/// connection options asking for the server's newest bitstream and all data.
-fn connect_packet() -> Vec<u8> {
-    let sender = wire::Sender {
+/// Who this client says it is in CONNECT and DISCOVERY: "coop-teleop", NatNet 4.3 (the newest
+/// layout it decodes), connection options asking for the server's newest bitstream and all data.
+pub fn client_sender() -> wire::Sender {
+    wire::Sender {
         app_name: "coop-teleop".into(),
         app_version: [0, 1, 0, 0],
         natnet_version: [4, 3, 0, 0],
@@ -642,10 +642,14 @@ fn connect_packet() -> Vec<u8> {
             subscribed_data_only: false,
             bitstream: [0; 4],
         }),
-    };
+    }
+}
+
+/// The CONNECT this client sends.
+fn connect_packet() -> Vec<u8> {
     // The name fits its field and has no NUL: this cannot fail; an empty CONNECT is the fallback
     // the SDK's PacketClient itself sends.
-    super::encode::connect(&sender).unwrap_or_else(|_| vec![0, 0, 0, 0])
+    super::encode::connect(&client_sender()).unwrap_or_else(|_| vec![0, 0, 0, 0])
 }
 
 #[derive(Clone, Copy, Debug)]

@@ -100,6 +100,16 @@ pub fn request(command: &str) -> Result<Vec<u8>, EncodeError> {
 
 /// CONNECT from `sender` (264 bytes of `sSender`, plus 5 of options when given).
 pub fn connect(sender: &Sender) -> Result<Vec<u8>, EncodeError> {
+    sender_packet(NAT_CONNECT, sender)
+}
+
+/// DISCOVERY from `sender`: the same body as CONNECT, broadcast to the command port; every
+/// Motive on the network answers with SERVERINFO.
+pub fn discovery(sender: &Sender) -> Result<Vec<u8>, EncodeError> {
+    sender_packet(super::wire::NAT_DISCOVERY, sender)
+}
+
+fn sender_packet(id: u16, sender: &Sender) -> Result<Vec<u8>, EncodeError> {
     let mut w = Writer::default();
     w.fixed_str(&sender.app_name, NAME_FIELD_LEN, "sender name")?;
     w.bytes(&sender.app_version);
@@ -108,7 +118,7 @@ pub fn connect(sender: &Sender) -> Result<Vec<u8>, EncodeError> {
         w.bytes(&[u8::from(o.subscribed_data_only)]);
         w.bytes(&o.bitstream);
     }
-    packet(NAT_CONNECT, &w.buf)
+    packet(id, &w.buf)
 }
 
 /// SERVERINFO (279-byte payload, or the 264-byte pre-3.0 form without `connection`).

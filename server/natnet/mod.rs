@@ -89,6 +89,7 @@ impl NatNetConfig {
 pub mod calibrate;
 pub mod cli;
 pub mod client;
+pub mod discover;
 pub mod encode;
 pub mod source;
 pub mod tracker;
