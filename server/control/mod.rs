@@ -9,7 +9,8 @@
 //! 1. discrete operator events (cycle, select, e-stop, reset) are applied in arrival order;
 //! 2. localisation is checked for freshness, calibrated (`world_from_body * body_from_base`) and
 //!    extrapolated to now with the base's last commanded velocity;
-//! 3. the safety gate (deadman, watchdog, e-stop, re-arm) decides whether motion is allowed;
+//! 3. the safety gate (deadman, watchdog, e-stop, re-arm) decides whether motion is allowed,
+//!    and after a mode change the command counts as zero until the sticks are back at centre;
 //! 4. the current mode turns the command into motion: group 1 moves one arm target or one base;
 //!    groups 2-6 evolve the held object's pose and drive the leader (and followers), and every
 //!    grasping arm gets `mount_from_ee* = inverse(world_from_mount) * world_from_object *
@@ -190,6 +191,8 @@ pub struct TickOutput {
     pub formation_targets: Vec<Option<Planar>>,
     /// Motion is being commanded (some base command or target changed because of the operator).
     pub moving: bool,
+    /// The mode changed while the sticks were deflected: centre them to move in the new mode.
+    pub recentre: bool,
 }
 
 /// The control core's state. See the module documentation for the tick.
@@ -212,7 +215,13 @@ pub struct Controller {
     tick: u64,
     /// The mode of the previous tick: a change resets formation and carry anchors.
     last_mode: Mode,
+    /// After a mode change the command counts as zero until every axis is back near centre,
+    /// so a stick held through a mode switch never becomes motion in the new mode.
+    recentre: bool,
 }
+
+/// Largest axis deflection that counts as "centred" after a mode change.
+pub const CENTRED: f64 = 0.05;
 
 /// Per-tick measurements derived from the feedback.
 struct Measured {
@@ -240,6 +249,7 @@ impl Controller {
             last_time: None,
             tick: 0,
             last_mode: ModeSelector::new(n, m).mode(),
+            recentre: false,
             system,
             config,
         }
@@ -287,6 +297,7 @@ impl Controller {
             self.formation = None;
             self.carry = None;
             self.last_mode = mode;
+            self.recentre = true;
         }
 
         let measured = self.measure(input);
@@ -298,12 +309,19 @@ impl Controller {
         let safety = self
             .safety
             .evaluate(input.time, &input.operator, self.config.watchdog_s);
-        let axes = match input.operator.command {
+        let mut axes = match input.operator.command {
             Some(c) if safety.active && c.axes.iter().all(|a| a.is_finite()) => {
                 c.axes.map(|a| a.clamp(-1.0, 1.0))
             }
             _ => [0.0; 6],
         };
+        if self.recentre {
+            if axes.iter().all(|a| a.abs() <= CENTRED) {
+                self.recentre = false;
+            } else {
+                axes = [0.0; 6];
+            }
+        }
 
         let mut out = TickOutput {
             tick: self.tick,
@@ -321,6 +339,7 @@ impl Controller {
             world_from_base: measured.world_from_base.clone(),
             formation_targets: vec![None; self.system.m()],
             moving: false,
+            recentre: self.recentre,
         };
         if safety.estop {
             // Nothing moves: bases stop, every arm target stays where it is in its mount frame.

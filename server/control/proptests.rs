@@ -185,8 +185,12 @@ proptest! {
             }
             for t in 0..action.ticks {
                 let before_targets: Vec<Option<Iso>> = run.ctl.targets.clone();
+                // A mode switch happens with the sticks centred (as the operator must:
+                // a deflected stick counts as zero in the new mode until it is centred).
+                let switching = t == 0 && !events.is_empty();
                 let ev = if t == 0 { std::mem::take(&mut events) } else { Vec::new() };
-                let out = run.tick(action.axes, action.deadman, ev);
+                let axes = if switching { [0.0; 6] } else { action.axes };
+                let out = run.tick(axes, action.deadman, ev);
 
                 // No NaN from finite input.
                 for c in &out.base_commands {
@@ -198,7 +202,7 @@ proptest! {
 
                 // Zero command or no deadman: zero motion. Bases get zero at once; targets hold
                 // once the previous tick's motion has been absorbed (two zero ticks in a row).
-                let zero = !action.deadman || action.axes.iter().all(|a| *a == 0.0);
+                let zero = !action.deadman || axes.iter().all(|a| *a == 0.0);
                 if zero {
                     prop_assert!(out.base_commands.iter().all(|c| c.is_zero()), "bases move without command: {:?}", out.base_commands);
                     if prev_zero && t > 0 {
@@ -444,14 +448,15 @@ fn stale_localisation_freezes_cooperative_motion_but_not_group_one() {
         "frozen: {:?}",
         out.base_commands
     );
-    let out = stale_input(
+    stale_input(
         &mut run,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0; 6],
         vec![Event::Select {
             group: 1,
             targets: vec!["u0.base".into()],
         }],
     );
+    let out = stale_input(&mut run, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], vec![]);
     assert!(
         out.tracking_ok && out.base_commands[0].forward > 0.0,
         "group 1 works without localisation"
@@ -471,7 +476,7 @@ fn estop_latches_until_reset_and_reset_rearms() {
     let mut run = Run::new(&spec);
     let go = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     run.tick(
-        go,
+        [0.0; 6],
         true,
         vec![Event::Select {
             group: 1,
@@ -568,5 +573,55 @@ fn reach_limit_scales_the_whole_step_and_names_the_arm() {
         last.step_scale < 0.01,
         "almost nothing of the step is applied: {}",
         last.step_scale
+    );
+}
+
+#[test]
+fn a_stick_held_through_a_mode_change_moves_nothing_until_centred() {
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (true, 0, true)],
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    };
+    let mut run = Run::new(&spec);
+    let push = [0.8, 0.0, 0.0, 0.0, 0.0, 0.0];
+    run.tick(
+        [0.0; 6],
+        false,
+        vec![Event::Select {
+            group: 4,
+            targets: vec![],
+        }],
+    );
+    run.tick([0.0; 6], true, vec![]);
+    assert!(
+        run.tick(push, true, vec![]).moving,
+        "group 4 moves the object"
+    );
+    // Switch to group 5 with the stick still pushed: the bases must not start.
+    let out = run.tick(
+        push,
+        true,
+        vec![Event::Select {
+            group: 5,
+            targets: vec![],
+        }],
+    );
+    assert!(out.recentre && !out.moving && out.base_commands.iter().all(|c| c.is_zero()));
+    for _ in 0..20 {
+        let out = run.tick(push, true, vec![]);
+        assert!(out.recentre && out.base_commands.iter().all(|c| c.is_zero()));
+    }
+    let out = run.tick([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], true, vec![]);
+    assert!(!out.recentre, "near centre clears it");
+    assert!(
+        run.tick(push, true, vec![])
+            .base_commands
+            .iter()
+            .any(|c| !c.is_zero()),
+        "then the new mode moves"
     );
 }

@@ -161,6 +161,7 @@ struct SafetyJson {
     tracking_ok: bool,
     rearm: bool,
     active: bool,
+    recentre: bool,
     limits: Vec<LimitJson>,
     freeze: Vec<FreezeJson>,
     step_scale: f64,
@@ -317,6 +318,7 @@ impl Snapshot {
             tracking_ok: out.tracking_ok,
             rearm: out.safety.rearm,
             active: out.safety.active,
+            recentre: out.recentre,
             limits: out
                 .limits
                 .iter()

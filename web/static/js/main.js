@@ -234,6 +234,7 @@ function alerts() {
     if (open && performance.now() - stateAt > 1000) out.push(['warn', `No state from the server for ${((performance.now() - stateAt) / 1000).toFixed(1)} s`]);
     if (op && input.paused && input.paused !== 'new operator session') out.push(['warn', `Input paused (${input.paused}) — release the deadman, then press it again`]);
     else if (s.operator?.connected && sf.rearm && !sf.estop) out.push(['warn', op ? 'Release and press the deadman to enable (LB · Space · HOLD TO ENABLE)' : 'Waiting for the operator to release and press the deadman']);
+    if (sf.recentre && !sf.estop) out.push(['warn', op ? 'Mode changed — centre the sticks to move in the new mode' : 'Mode changed — waiting for the operator to centre the sticks']);
     if (s.operator?.connected && sf.watchdog && !sf.rearm && !sf.estop && s.operator.source === 'browser' && s.operator.command_seq !== null) out.push(['warn', 'WATCHDOG — operator commands are late (> 0.2 s) and count as zero']);
     if (!s.operator?.connected) out.push(['info', 'No operator connected — bases stopped, arms holding']);
     if (s.operator?.source === 'server_gamepad') out.push(['info', 'Driven by the gamepad on the server machine']);
