@@ -223,10 +223,11 @@ async fn serve(
                     _ => false,
                 };
                 let mut s = state.lock().expect("peer state");
-                if delivered && op["op"] == "publish" {
-                    if let Some(to) = s.echo.get(&topic).cloned() {
-                        s.feedback.insert(to, op["msg"].to_string());
-                    }
+                if delivered
+                    && op["op"] == "publish"
+                    && let Some(to) = s.echo.get(&topic).cloned()
+                {
+                    s.feedback.insert(to, op["msg"].to_string());
                 }
                 s.log.push(Rec { session, op, delivered });
             }

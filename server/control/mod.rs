@@ -636,22 +636,23 @@ impl Controller {
             mode.group,
             Group::BasesCarryObject | Group::BasesObjectFixed
         );
-        if base_set && self.formation.is_none() {
-            if let Some(l) = leader {
-                let wl = m.world_from_base[l].map(|p| Planar::from_pose(&p));
-                let followers = bits(mode.moving_bases())
-                    .filter(|b| *b != l)
-                    .filter_map(|b| {
-                        let wf = Planar::from_pose(&m.world_from_base[b]?);
-                        Some(Follower {
-                            base: b,
-                            leader_from_follower: wl?.inverse().compose(wf),
-                            integral: Default::default(),
-                        })
+        if base_set
+            && self.formation.is_none()
+            && let Some(l) = leader
+        {
+            let wl = m.world_from_base[l].map(|p| Planar::from_pose(&p));
+            let followers = bits(mode.moving_bases())
+                .filter(|b| *b != l)
+                .filter_map(|b| {
+                    let wf = Planar::from_pose(&m.world_from_base[b]?);
+                    Some(Follower {
+                        base: b,
+                        leader_from_follower: wl?.inverse().compose(wf),
+                        integral: Default::default(),
                     })
-                    .collect();
-                self.formation = Some(followers);
-            }
+                })
+                .collect();
+            self.formation = Some(followers);
         }
 
         // The requested step.
