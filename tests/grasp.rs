@@ -34,6 +34,16 @@ async fn drive(
     seen
 }
 
+/// Stops, selects the mode, takes the state before motion, and arms (release, then press the
+/// deadman with the sticks centred).
+async fn enter(op: &mut Operator, obs: &mut Client, group: u64, targets: &[&str]) -> Value {
+    op.set([0.0; 6], false);
+    op.select(group, targets).await;
+    let before = obs.state().await;
+    op.arm_and_drive([0.0; 6]).await;
+    before
+}
+
 fn strain_ok(s: &Value) {
     if let Some(o) = s.get("object").filter(|o| o["held"] == true) {
         assert_eq!(o["strain_source"], "simulator");
@@ -115,10 +125,7 @@ async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
     );
 
     // Group 2: the Husky drives towards the object; the object stays where it is.
-    op.set([0.0; 6], false);
-    op.select(2, &["husky.base"]).await;
-    let before = obs.state().await;
-    op.arm_and_drive([0.0; 6]).await;
+    let before = enter(&mut op, &mut obs, 2, &["husky.base"]).await;
     let states = drive(
         &mut op,
         &mut obs,
@@ -145,10 +152,7 @@ async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
     );
 
     // Group 3: the Dingo backs away and carries the object; the Husky's arm follows it.
-    op.set([0.0; 6], false);
-    op.select(3, &["dingo.base"]).await;
-    let before = obs.state().await;
-    op.arm_and_drive([0.0; 6]).await;
+    let before = enter(&mut op, &mut obs, 3, &["dingo.base"]).await;
     let states = drive(
         &mut op,
         &mut obs,
@@ -170,11 +174,8 @@ async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
     );
 
     // Group 5: both bases together with the object; the follower keeps formation.
-    op.set([0.0; 6], false);
-    op.select(5, &["husky.base", "dingo.base"]).await;
-    let before = obs.state().await;
+    let before = enter(&mut op, &mut obs, 5, &["husky.base", "dingo.base"]).await;
     let gap0 = dist(base_p(&before, 0), base_p(&before, 1));
-    op.arm_and_drive([0.0; 6]).await;
     let states = drive(
         &mut op,
         &mut obs,
@@ -201,10 +202,7 @@ async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
     );
 
     // Group 6: both bases move, the object stays fixed in the world.
-    op.set([0.0; 6], false);
-    op.select(6, &["husky.base", "dingo.base"]).await;
-    let before = obs.state().await;
-    op.arm_and_drive([0.0; 6]).await;
+    let before = enter(&mut op, &mut obs, 6, &["husky.base", "dingo.base"]).await;
     let states = drive(
         &mut op,
         &mut obs,
@@ -231,10 +229,7 @@ async fn every_mode_group_of_the_paper_system_keeps_the_grasp_rigid() {
     );
 
     // Group 1: a grasping arm moved alone releases the object; a base drives alone.
-    op.set([0.0; 6], false);
-    op.select(1, &["husky.arm"]).await;
-    let before = obs.state().await;
-    op.arm_and_drive([0.0; 6]).await;
+    let before = enter(&mut op, &mut obs, 1, &["husky.arm"]).await;
     let states = drive(
         &mut op,
         &mut obs,

@@ -326,20 +326,25 @@ proptest! {
     }
 }
 
+/// Two units facing each other across a 0.4 m object, each given as (has base, base kind, has arm).
+fn pair(units: [(bool, usize, bool); 2]) -> CircleSpec {
+    CircleSpec {
+        units: units.to_vec(),
+        radius: 1.1,
+        object_radius: 0.2,
+        object_height: 0.8,
+        jitter: vec![(0.0, 0.0, 0.0); 2],
+        reach_slack: 0.3,
+    }
+}
+
 fn out_leader(run: &Run, leader: usize) -> Iso {
     run.plant.world_from_base[leader]
 }
 
 #[test]
 fn group_one_motion_of_a_grasping_arm_releases_the_object_but_cycling_does_not() {
-    let spec = CircleSpec {
-        units: vec![(true, 0, true), (true, 0, true)],
-        radius: 1.1,
-        object_radius: 0.2,
-        object_height: 0.8,
-        jitter: vec![(0.0, 0.0, 0.0); 2],
-        reach_slack: 0.3,
-    };
+    let spec = pair([(true, 0, true), (true, 0, true)]);
     let mut run = Run::new(&spec);
     run.tick(
         [0.0; 6],
@@ -389,14 +394,7 @@ fn group_one_motion_of_a_grasping_arm_releases_the_object_but_cycling_does_not()
 
 #[test]
 fn stale_localisation_freezes_cooperative_motion_but_not_group_one() {
-    let spec = CircleSpec {
-        units: vec![(true, 0, true), (true, 0, true)],
-        radius: 1.1,
-        object_radius: 0.2,
-        object_height: 0.8,
-        jitter: vec![(0.0, 0.0, 0.0); 2],
-        reach_slack: 0.3,
-    };
+    let spec = pair([(true, 0, true), (true, 0, true)]);
     let mut run = Run::new(&spec);
     run.tick(
         [0.0; 6],
@@ -465,14 +463,7 @@ fn stale_localisation_freezes_cooperative_motion_but_not_group_one() {
 
 #[test]
 fn estop_latches_until_reset_and_reset_rearms() {
-    let spec = CircleSpec {
-        units: vec![(true, 0, true), (true, 0, true)],
-        radius: 1.1,
-        object_radius: 0.2,
-        object_height: 0.8,
-        jitter: vec![(0.0, 0.0, 0.0); 2],
-        reach_slack: 0.3,
-    };
+    let spec = pair([(true, 0, true), (true, 0, true)]);
     let mut run = Run::new(&spec);
     let go = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     run.tick(
@@ -500,14 +491,7 @@ fn estop_latches_until_reset_and_reset_rearms() {
 
 #[test]
 fn reach_limit_scales_the_whole_step_and_names_the_arm() {
-    let spec = CircleSpec {
-        units: vec![(true, 0, true), (false, 0, true)],
-        radius: 1.1,
-        object_radius: 0.2,
-        object_height: 0.8,
-        jitter: vec![(0.0, 0.0, 0.0); 2],
-        reach_slack: 0.3,
-    };
+    let spec = pair([(true, 0, true), (false, 0, true)]);
     let mut run = Run::new(&spec);
     run.tick(
         [0.0; 6],
@@ -578,14 +562,7 @@ fn reach_limit_scales_the_whole_step_and_names_the_arm() {
 
 #[test]
 fn a_stick_held_through_a_mode_change_moves_nothing_until_centred() {
-    let spec = CircleSpec {
-        units: vec![(true, 0, true), (true, 0, true)],
-        radius: 1.1,
-        object_radius: 0.2,
-        object_height: 0.8,
-        jitter: vec![(0.0, 0.0, 0.0); 2],
-        reach_slack: 0.3,
-    };
+    let spec = pair([(true, 0, true), (true, 0, true)]);
     let mut run = Run::new(&spec);
     let push = [0.8, 0.0, 0.0, 0.0, 0.0, 0.0];
     run.tick(
