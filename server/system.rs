@@ -129,6 +129,21 @@ pub struct Arm {
 }
 
 impl Arm {
+    /// Its mount frame in the world: the config's pose for a fixed arm, else its base's pose
+    /// (as `world_from_base` gives it, `None` when unknown) composed with `base_from_mount`.
+    pub fn world_from_mount(
+        &self,
+        world_from_base: impl FnOnce(usize) -> Option<Iso>,
+    ) -> Option<Iso> {
+        match &self.mount {
+            Mount::Fixed { world_from_mount } => Some(*world_from_mount),
+            Mount::OnBase {
+                base,
+                base_from_mount,
+            } => world_from_base(*base).map(|w| w * base_from_mount),
+        }
+    }
+
     /// The base it rides on, if any.
     pub fn base(&self) -> Option<usize> {
         match self.mount {

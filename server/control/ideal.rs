@@ -86,19 +86,6 @@ impl IdealPlant {
         }
         self.time += dt;
     }
-
-    /// World pose of arm `i`'s EE.
-    pub fn world_from_ee(&self, system: &System, i: usize) -> Iso {
-        match &system.arms[i].mount {
-            crate::system::Mount::Fixed { world_from_mount } => {
-                world_from_mount * self.mount_from_ee[i]
-            }
-            crate::system::Mount::OnBase {
-                base,
-                base_from_mount,
-            } => self.world_from_base[*base] * base_from_mount * self.mount_from_ee[i],
-        }
-    }
 }
 
 /// A system of units evenly spaced on a circle around a shared object, each facing it, with

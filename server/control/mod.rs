@@ -30,7 +30,7 @@ pub mod safety;
 use crate::config::ControlConfig;
 use crate::geometry::{AxesFrame, BaseVelocity, Iso, Planar, Twist, apply_twist, move_base};
 use crate::modes::{Group, Mode, ModeError, ModeSelector, bits};
-use crate::system::{Mount, Part, System};
+use crate::system::{Part, System};
 use formation::{Follower, FollowerInput, carried_velocity, follower_command};
 use limits::{Limit, LimitKind, cap_velocity, largest_feasible, limit_acceleration};
 use nalgebra::Vector3;
@@ -416,13 +416,7 @@ impl Controller {
         let world_from_mount = sys
             .arms
             .iter()
-            .map(|arm| match &arm.mount {
-                Mount::Fixed { world_from_mount } => Some(*world_from_mount),
-                Mount::OnBase {
-                    base,
-                    base_from_mount,
-                } => world_from_base[*base].map(|w| w * base_from_mount),
-            })
+            .map(|arm| arm.world_from_mount(|b| world_from_base[b]))
             .collect();
         let mount_from_ee = (0..sys.n())
             .map(|i| {
@@ -845,22 +839,17 @@ impl StepModel<'_> {
             _ => self.world_from_object,
         };
         for (a, g) in &self.object.object_from_ee {
-            let world_from_mount = match &self.system.arms[*a].mount {
-                Mount::Fixed { world_from_mount } => *world_from_mount,
-                Mount::OnBase {
-                    base,
-                    base_from_mount,
-                } => {
-                    let Some(wb) = self.world_from_base[*base] else {
-                        continue;
-                    };
-                    let wb = if self.moving & (1 << base) != 0 {
-                        carried * wb
-                    } else {
-                        wb
-                    };
-                    wb * base_from_mount
-                }
+            // Bases that move with the leader are predicted to move rigidly with it.
+            let predicted = |b: usize| {
+                let wb = self.world_from_base[b]?;
+                Some(if self.moving & (1 << b) != 0 {
+                    carried * wb
+                } else {
+                    wb
+                })
+            };
+            let Some(world_from_mount) = self.system.arms[*a].world_from_mount(predicted) else {
+                continue;
             };
             out.push((*a, world_from_mount.inverse() * world_from_object * g));
         }

@@ -135,7 +135,8 @@ impl HeldObject {
     }
 }
 
-fn pairwise(points: &[Vector3<f64>]) -> Vec<f64> {
+/// Distances between every pair of points, in `(i, j)` order with `i < j`.
+pub fn pairwise(points: &[Vector3<f64>]) -> Vec<f64> {
     let mut d = Vec::with_capacity(points.len() * points.len().saturating_sub(1) / 2);
     for (a, pa) in points.iter().enumerate() {
         for pb in &points[a + 1..] {

@@ -2,12 +2,13 @@
 //! and command sequences, checking the invariants of DESIGN §4-§6 on every tick.
 
 use super::ideal::{CircleSpec, IdealPlant, circle_system};
+use super::object::pairwise;
 use super::safety::{OperatorCommand, OperatorInput};
 use super::{Controller, Event, TickOutput};
 use crate::config::ControlConfig;
 use crate::geometry::{Iso, Planar, distance, wrap_angle};
 use crate::modes::{Group, bits};
-use crate::system::{Mount, System};
+use crate::system::System;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 use std::sync::Arc;
@@ -126,13 +127,7 @@ impl Run {
     }
 
     fn world_from_mount(&self, arm: usize, world_from_base: &[Option<Iso>]) -> Option<Iso> {
-        match &self.system.arms[arm].mount {
-            Mount::Fixed { world_from_mount } => Some(*world_from_mount),
-            Mount::OnBase {
-                base,
-                base_from_mount,
-            } => world_from_base[*base].map(|w| w * base_from_mount),
-        }
+        self.system.arms[arm].world_from_mount(|b| world_from_base[b])
     }
 
     /// World-frame EE targets of the grasp set on this tick (from the same tick's base poses).
@@ -147,16 +142,6 @@ impl Run {
             })
             .collect()
     }
-}
-
-fn pairwise(p: &[Vector3<f64>]) -> Vec<f64> {
-    let mut d = Vec::new();
-    for i in 0..p.len() {
-        for j in i + 1..p.len() {
-            d.push((p[i] - p[j]).norm());
-        }
-    }
-    d
 }
 
 fn select_event(system: &System, index: usize) -> Event {

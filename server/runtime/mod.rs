@@ -159,9 +159,10 @@ impl Console {
     }
 }
 
-fn initial_snapshot(system: &System, config: &Config) -> Snapshot {
+/// The snapshot served before the loop's first tick: one controller step with no feedback.
+fn initial_snapshot(system: &Arc<System>, config: &Config) -> Snapshot {
     let (n, m) = (system.n(), system.m());
-    let controller = Controller::new(Arc::new(system.clone()), config.control.clone());
+    let mut c = Controller::new(Arc::clone(system), config.control.clone());
     let input = crate::control::TickInput {
         time: 0.0,
         operator: Default::default(),
@@ -181,7 +182,6 @@ fn initial_snapshot(system: &System, config: &Config) -> Snapshot {
             n
         ],
     };
-    let mut c = controller;
     let output = c.step(&input);
     let down = || crate::backend::Link::down("none", "starting");
     Snapshot {

@@ -194,16 +194,6 @@ struct OptionsJson {
     rotation_axes: AxesFrame,
 }
 
-fn world_from_mount(system: &System, arm: usize, world_from_base: &[Option<Iso>]) -> Option<Iso> {
-    match &system.arms[arm].mount {
-        Mount::Fixed { world_from_mount } => Some(*world_from_mount),
-        Mount::OnBase {
-            base,
-            base_from_mount,
-        } => world_from_base[*base].map(|w| w * base_from_mount),
-    }
-}
-
 fn freeze_json(system: &System, f: &Freeze) -> FreezeJson {
     match *f {
         Freeze::StaleLocalisation(b) => FreezeJson {
@@ -283,7 +273,7 @@ impl Snapshot {
                     link: &self.base_links[j],
                 }),
                 arm: u.arm.map(|i| {
-                    let wm = world_from_mount(system, i, &self.world_from_base);
+                    let wm = system.arms[i].world_from_mount(|b| self.world_from_base[b]);
                     let target = out.arm_targets[i];
                     ArmJson {
                         ee: wm.zip(self.mount_from_ee[i]).map(|(m, e)| pose(&(m * e))),

@@ -29,10 +29,10 @@ pub use base::SimBaseState;
 use crate::backend::{Link, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::{Config, LocalisationSource};
 use crate::control::Stamped;
-use crate::control::object::object_frame;
+use crate::control::object::{object_frame, pairwise};
 use crate::geometry::{BaseVelocity, Iso};
 use crate::modes::bits;
-use crate::system::{Mount, System};
+use crate::system::System;
 use mocap::MocapModel;
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -135,16 +135,10 @@ impl SimWorld {
     }
 
     /// True world pose of arm `i`'s EE.
-    pub fn world_from_ee(&self, i: usize) -> Iso {
-        let arm = &self.system.arms[i];
-        let world_from_mount = match &arm.mount {
-            Mount::Fixed { world_from_mount } => *world_from_mount,
-            Mount::OnBase {
-                base,
-                base_from_mount,
-            } => self.bases[*base].world_from_base * base_from_mount,
-        };
-        world_from_mount * self.arms[i].mount_from_ee
+    pub fn world_from_ee(&self, i: usize) -> Option<Iso> {
+        let world_from_mount = self.system.arms[i]
+            .world_from_mount(|b| self.bases.get(b).map(|s| s.world_from_base))?;
+        Some(world_from_mount * self.arms.get(i)?.mount_from_ee)
     }
 
     /// True pose of base `j`.
@@ -181,8 +175,9 @@ impl SimWorld {
     }
 
     fn ee_positions(&self, grasp: u64) -> Vec<Vector3<f64>> {
+        // Every arm of the system is simulated, so every pose is known.
         bits(grasp)
-            .map(|a| self.world_from_ee(a).translation.vector)
+            .filter_map(|a| Some(self.world_from_ee(a)?.translation.vector))
             .collect()
     }
 
@@ -212,16 +207,6 @@ impl SimWorld {
             max_strain,
         });
     }
-}
-
-fn pairwise(p: &[Vector3<f64>]) -> Vec<f64> {
-    let mut d = Vec::new();
-    for (i, a) in p.iter().enumerate() {
-        for b in &p[i + 1..] {
-            d.push((a - b).norm());
-        }
-    }
-    d
 }
 
 /// A shared handle on the world.
