@@ -34,6 +34,8 @@ pub enum ClientMessage {
         axes: [f64; 6],
         /// Deadman held.
         deadman: bool,
+        /// When the client sent it, seconds on the client's own monotonic clock (optional).
+        t: Option<f64>,
     },
     /// Next mode group.
     CycleGroup,
@@ -79,6 +81,15 @@ pub enum ClientMessage {
 }
 
 impl ClientMessage {
+    /// True for a message that stops motion: an e-stop, or a command with the deadman released.
+    /// Stops bypass every rate limit and queue.
+    pub fn is_stop(&self) -> bool {
+        matches!(
+            self,
+            ClientMessage::Estop | ClientMessage::Command { deadman: false, .. }
+        )
+    }
+
     /// True for messages only the operator may send.
     pub fn needs_operator(&self) -> bool {
         !matches!(
@@ -128,6 +139,8 @@ enum Wire {
         seq: u64,
         axes: Vec<f64>,
         deadman: bool,
+        #[serde(default)]
+        t: Option<f64>,
     },
     CycleGroup {},
     CycleTarget {},
@@ -206,7 +219,18 @@ pub fn parse(text: &str) -> Result<ClientMessage, ProtocolError> {
     let wire: Wire = serde_json::from_value(value)
         .map_err(|e| ProtocolError::new("bad_message", format!("bad `{ty}` message: {e}")))?;
     Ok(match wire {
-        Wire::Command { seq, axes, deadman } => {
+        Wire::Command {
+            seq,
+            axes,
+            deadman,
+            t,
+        } => {
+            if t.is_some_and(|t| !t.is_finite()) {
+                return Err(ProtocolError::new(
+                    "bad_value",
+                    "`t` (the send time) must be a finite number of seconds",
+                ));
+            }
             if axes.len() != 6 {
                 return Err(ProtocolError::new(
                     "bad_value",
@@ -230,6 +254,7 @@ pub fn parse(text: &str) -> Result<ClientMessage, ProtocolError> {
                 seq,
                 axes: a,
                 deadman,
+                t,
             }
         }
         Wire::CycleGroup {} => ClientMessage::CycleGroup,
@@ -285,9 +310,18 @@ mod tests {
             Ok(ClientMessage::Command {
                 seq: 3,
                 axes: [0.0, 0.5, -1.0, 0.0, 0.0, 1.0],
-                deadman: true
+                deadman: true,
+                t: None,
             })
         );
+        assert!(matches!(
+            parse(r#"{"type":"command","seq":3,"axes":[0,0,0,0,0,0],"deadman":false,"t":12.25}"#),
+            Ok(ClientMessage::Command {
+                t: Some(12.25),
+                deadman: false,
+                ..
+            })
+        ));
         assert_eq!(
             parse(r#"{"type":"cycle_group"}"#),
             Ok(ClientMessage::CycleGroup)

@@ -155,12 +155,21 @@ async fn a_command_stream_that_stops_is_zeroed_by_the_watchdog() {
         s["operator"]["connected"], true,
         "still connected, just silent"
     );
-    // Fresh commands resume motion without re-arming (a network hiccup is not an operator change).
+    // Fresh commands alone do not resume motion: a watchdog trip needs a re-arm (release the
+    // deadman, press it again), as an e-stop reset does.
     op.set([0.6, 0.0, 0.0, 0.0, 0.0, 0.0], true);
+    let s = op
+        .client
+        .state_where(3.0, "commands again", |s| s["safety"]["watchdog"] == false)
+        .await;
+    assert_eq!(s["safety"]["rearm"], true, "{}", s["safety"]);
+    for _ in 0..10 {
+        let s = op.client.state().await;
+        assert!(bases_still(&s) && s["safety"]["active"] == false);
+    }
+    op.arm_and_drive([0.6, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
     op.client
-        .state_where(3.0, "resumed", |s| {
-            s["safety"]["active"] == true && !bases_still(s)
-        })
+        .state_where(3.0, "resumed after the re-arm", |s| !bases_still(s))
         .await;
     op.close().await;
 }

@@ -3,8 +3,9 @@
 //! Motion is allowed only while all of these hold: an operator is connected, their latest command
 //! is younger than the watchdog timeout, it holds the deadman, the e-stop is not latched, and the
 //! deadman has been released at least once since the last arming event. Arming events are
-//! start-up, an e-stop reset and a change of operator (connect, disconnect, takeover): someone
-//! holding the button (or a stuck button) at that moment does not start motion.
+//! start-up, an e-stop reset, a change of operator (connect, disconnect, takeover) and a watchdog
+//! trip: someone holding the button (or a stuck button, or a link that comes back after a stall)
+//! at that moment does not start motion.
 
 use serde::{Deserialize, Serialize};
 
@@ -51,6 +52,8 @@ pub struct Safety {
     estop: bool,
     rearm: bool,
     session: Option<u64>,
+    /// Time of the previous evaluation.
+    last: Option<f64>,
 }
 
 impl Default for Safety {
@@ -59,6 +62,7 @@ impl Default for Safety {
             estop: false,
             rearm: true,
             session: None,
+            last: None,
         }
     }
 }
@@ -98,9 +102,17 @@ impl Safety {
                 && time - c.received <= watchdog_s
                 && time >= c.received - 1.0
         });
-        let watchdog = fresh.is_none();
-        let deadman = fresh.is_some_and(|c| c.deadman);
-        if fresh.is_some() && !deadman {
+        // A gap between ticks longer than the watchdog (this process was stalled or stopped)
+        // trips it too: commands were not being applied, whatever arrives now.
+        let stalled = self.last.is_some_and(|t| time - t > watchdog_s);
+        self.last = Some(time);
+        let watchdog = fresh.is_none() || stalled;
+        if watchdog {
+            // Commands that resume after a gap do not resume motion: release first.
+            self.rearm = true;
+        }
+        let deadman = fresh.is_some_and(|c| c.deadman) && !stalled;
+        if !stalled && fresh.is_some_and(|c| !c.deadman) {
             self.rearm = false;
         }
         SafetyStatus {
@@ -147,12 +159,18 @@ mod tests {
         assert!(s.evaluate(0.1, &cmd(true, 0.1), 0.2).active);
         let st = s.evaluate(0.35, &cmd(true, 0.1), 0.2);
         assert!(st.watchdog && !st.active, "stale command counts as zero");
+        let st = s.evaluate(0.4, &cmd(true, 0.4), 0.2);
         assert!(
-            s.evaluate(0.4, &cmd(true, 0.4), 0.2).active,
-            "fresh commands resume"
+            !st.active && st.rearm,
+            "fresh commands after a trip do not resume motion by themselves"
+        );
+        s.evaluate(0.45, &cmd(false, 0.45), 0.2);
+        assert!(
+            s.evaluate(0.5, &cmd(true, 0.5), 0.2).active,
+            "a release re-arms"
         );
         s.estop();
-        assert!(!s.evaluate(0.5, &cmd(true, 0.5), 0.2).active);
+        assert!(!s.evaluate(0.55, &cmd(true, 0.55), 0.2).active);
         s.reset();
         assert!(
             !s.evaluate(0.6, &cmd(true, 0.6), 0.2).active,
@@ -160,6 +178,19 @@ mod tests {
         );
         s.evaluate(0.7, &cmd(false, 0.7), 0.2);
         assert!(s.evaluate(0.8, &cmd(true, 0.8), 0.2).active);
+    }
+
+    #[test]
+    fn a_stall_of_the_loop_itself_trips_the_watchdog() {
+        let mut s = Safety::default();
+        s.evaluate(0.0, &cmd(false, 0.0), 0.2);
+        assert!(s.evaluate(0.1, &cmd(true, 0.1), 0.2).active);
+        // The process was stopped for a second; a fresh command is waiting when it resumes.
+        let st = s.evaluate(1.1, &cmd(true, 1.1), 0.2);
+        assert!(st.watchdog && !st.active && st.rearm, "{st:?}");
+        assert!(!s.evaluate(1.11, &cmd(true, 1.11), 0.2).active);
+        s.evaluate(1.12, &cmd(false, 1.12), 0.2);
+        assert!(s.evaluate(1.13, &cmd(true, 1.13), 0.2).active);
     }
 
     #[test]

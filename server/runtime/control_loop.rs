@@ -92,14 +92,67 @@ pub fn spawn(parts: LoopParts) -> std::io::Result<LoopHandle> {
 
 fn run(parts: LoopParts, stop: &AtomicBool) {
     let LoopParts {
-        mut controller,
+        controller,
         mut backends,
         desk,
-        mut requests,
+        requests,
         clock,
         rate_hz,
         snapshots,
     } = parts;
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        ticks(
+            controller,
+            &mut backends,
+            &desk,
+            requests,
+            clock,
+            rate_hz,
+            &snapshots,
+            stop,
+        )
+    }));
+    // Whatever ended the loop (a stop, or a panic anywhere in a tick), every base gets zero.
+    stop_all(&mut backends, clock, period);
+    if ran.is_err() {
+        tracing::error!("the control loop panicked: every base was sent zero; the console stops");
+        super::fatal();
+    }
+}
+
+/// Sends zero velocity to every base, a few times over at least 100 ms so that a lossy or
+/// rate-limited transport gets it. A back end that panics here does not keep the others from
+/// getting theirs.
+fn stop_all(backends: &mut Backends, clock: Clock, period: Duration) {
+    let repeats = (Duration::from_millis(100).as_secs_f64() / period.as_secs_f64())
+        .ceil()
+        .clamp(5.0, 100.0) as usize;
+    for _ in 0..repeats {
+        let now = clock.now();
+        for b in &mut backends.bases {
+            let sent = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                b.set_velocity(now, BaseVelocity::ZERO)
+            }));
+            if sent.is_err() {
+                tracing::error!("a base back end panicked while being stopped");
+            }
+        }
+        std::thread::sleep(period);
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn ticks(
+    mut controller: Controller,
+    backends: &mut Backends,
+    desk: &Desk,
+    mut requests: mpsc::Receiver<Request>,
+    clock: Clock,
+    rate_hz: f64,
+    snapshots: &watch::Sender<Arc<Snapshot>>,
+    stop: &AtomicBool,
+) {
     let system = Arc::clone(controller.system());
     let (n, m) = (system.n(), system.m());
     let period = Duration::from_secs_f64(1.0 / rate_hz);
@@ -111,6 +164,7 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
     let mut motion = MotionInfo::default();
     let mut poses: Vec<Option<Stamped>> = vec![None; m];
     let mut last_world_from_base: Vec<Option<Iso>> = vec![None; m];
+    let mut stops_applied = 0u64;
     tracing::info!(rate_hz, "control loop started");
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
@@ -119,6 +173,12 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
 
         let mut events = Vec::new();
         let mut replies = Vec::new();
+        // Stops first: an e-stop request is a counter on the desk, never a queued message.
+        let stops = desk.stops();
+        let stop_now = stops > stops_applied;
+        if stop_now {
+            events.push(crate::control::Event::Estop);
+        }
         while let Ok(req) = requests.try_recv() {
             if desk.accepts(req.session, &req.event) {
                 events.push(req.event);
@@ -153,6 +213,10 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
                 .collect(),
         };
         let out = controller.step(&input);
+        if stop_now {
+            // The e-stop's own result (always Ok) has no one waiting on the queue.
+            stops_applied = stops;
+        }
 
         for (b, v) in backends.bases.iter_mut().zip(&out.base_commands) {
             b.set_velocity(now, *v);
@@ -167,7 +231,8 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
             w.set_grasp(out.object.as_ref().filter(|o| o.held).map(|o| o.grasp));
             w.object().cloned()
         });
-        for (reply, result) in replies.into_iter().zip(out.event_results.iter()) {
+        let queued_results = &out.event_results[usize::from(stop_now)..];
+        for (reply, result) in replies.into_iter().zip(queued_results.iter()) {
             let _ = reply.send(result.clone());
         }
 
@@ -199,6 +264,7 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
             motion: motion.clone(),
             stats: stats.clone(),
             object_axes: controller.object_axes(),
+            stops_applied,
             output: out,
         };
         snapshots.send_replace(Arc::new(snapshot));
@@ -211,14 +277,6 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
         } else if next > after {
             std::thread::sleep(next - after);
         }
-    }
-    // Stop every base, a few times so a lossy transport gets it.
-    for _ in 0..5 {
-        let now = clock.now();
-        for b in &mut backends.bases {
-            b.set_velocity(now, BaseVelocity::ZERO);
-        }
-        std::thread::sleep(period);
     }
     tracing::info!(
         ticks = stats.ticks,

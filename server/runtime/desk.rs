@@ -25,6 +25,19 @@ pub struct Request {
     pub reply: oneshot::Sender<Result<(), EventError>>,
 }
 
+/// A browser's `command` message.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BrowserCommand {
+    /// Client sequence number (strictly increasing on a connection).
+    pub seq: u64,
+    /// `[x, y, z, roll, pitch, yaw]`, each in [-1, 1].
+    pub axes: [f64; 6],
+    /// Deadman held.
+    pub deadman: bool,
+    /// When the client sent it, on the client's clock (seconds), if it says.
+    pub sent: Option<f64>,
+}
+
 /// The session id of the server machine's gamepad (connections start at 1).
 pub const GAMEPAD_SESSION: u64 = 0;
 
@@ -56,6 +69,8 @@ pub struct OperatorInfo {
 struct State {
     operator: Option<(u64, mpsc::Sender<String>)>,
     browser: Option<(OperatorCommand, u64)>,
+    /// Freshness of the operator's commands, from their send times.
+    clock: ClientClock,
     gamepad: Option<(OperatorCommand, u64)>,
     changed_tick: u64,
     source: InputSource,
@@ -69,12 +84,53 @@ impl State {
     }
 }
 
+/// Estimates when a client sent each command, in controller time, from the send times (`t`,
+/// the client's own clock) that its commands carry.
+///
+/// The client's clock has an unknown offset from ours, so it is learnt: `offset` is the smallest
+/// `received - t` seen (the offset plus the quickest transit), allowed to creep up by
+/// [`ClientClock::DRIFT`] per second so clock drift is followed. A command is then taken to have
+/// been sent at `t + offset`, never later than it arrived: one that sat in a buffer (a stalled
+/// network, or this process stopped and resumed) is as old as it really is, and the watchdog
+/// treats it so. A client can only make its commands look older than they are, never fresher.
+#[derive(Clone, Copy, Debug, Default)]
+struct ClientClock {
+    /// `(offset, when it was last lowered or crept)`.
+    offset: Option<(f64, f64)>,
+}
+
+impl ClientClock {
+    /// Largest assumed drift between the two clocks, seconds per second.
+    const DRIFT: f64 = 1e-3;
+
+    /// When a command that says it was sent at `sent` (client clock) and arrived at `received`
+    /// (controller time) was sent, in controller time.
+    fn sent_at(&mut self, sent: Option<f64>, received: f64) -> f64 {
+        let Some(sent) = sent.filter(|t| t.is_finite()) else {
+            return received;
+        };
+        let sample = received - sent;
+        let offset = match self.offset {
+            Some((o, at)) => {
+                let crept = o + Self::DRIFT * (received - at).max(0.0);
+                crept.min(sample)
+            }
+            None => sample,
+        };
+        self.offset = Some((offset, received));
+        (sent + offset).min(received)
+    }
+}
+
 /// The desk (one per console).
 #[derive(Debug)]
 pub struct Desk {
     state: Mutex<State>,
     token: String,
     tick: AtomicU64,
+    /// E-stop requests so far: the loop latches the e-stop whenever this moves on. A stop is a
+    /// counter, not a queued message, so no queue, rate limit or lock order can lose it.
+    stops: AtomicU64,
     next_session: AtomicU64,
     sessions: AtomicUsize,
     requests: mpsc::Sender<Request>,
@@ -98,6 +154,7 @@ impl Desk {
                 state: Mutex::new(State::default()),
                 token,
                 tick: AtomicU64::new(0),
+                stops: AtomicU64::new(0),
                 next_session: AtomicU64::new(1),
                 sessions: AtomicUsize::new(0),
                 requests: tx,
@@ -160,6 +217,7 @@ impl Desk {
         }
         st.operator = Some((session, notify));
         st.browser = None;
+        st.clock = ClientClock::default();
         st.changed_tick = self.tick();
         Ok(())
     }
@@ -179,13 +237,16 @@ impl Desk {
         self.state().operates(session)
     }
 
-    /// Stores a browser command of `session`, received at controller time `now`.
+    /// Stores a browser command of `session`, received at controller time `now`; `sent` is the
+    /// send time it carries (the client's clock, seconds), if any.
+    ///
+    /// Commands are taken in `seq` order: one whose `seq` is not newer than the stored one's is
+    /// refused (`stale_seq`) and changes nothing. A command is stamped with when it was sent
+    /// (see [`ClientClock`]), so one that arrives late counts as old for the watchdog.
     pub fn browser_command(
         &self,
         session: u64,
-        seq: u64,
-        axes: [f64; 6],
-        deadman: bool,
+        command: BrowserCommand,
         now: f64,
     ) -> Result<(), ProtocolError> {
         let mut st = self.state();
@@ -201,17 +262,41 @@ impl Desk {
                 "the server's gamepad drives now; choose the browser as input source to drive from here",
             ));
         }
+        if let Some((last, _)) = st.browser
+            && command.seq <= last.seq
+        {
+            return Err(ProtocolError::new(
+                "stale_seq",
+                format!(
+                    "command seq {} is not newer than {}: it was ignored",
+                    command.seq, last.seq
+                ),
+            ));
+        }
+        let received = st.clock.sent_at(command.sent, now);
         let tick = self.tick();
         st.browser = Some((
             OperatorCommand {
-                seq,
-                axes,
-                deadman,
-                received: now,
+                seq: command.seq,
+                axes: command.axes,
+                deadman: command.deadman,
+                received,
             },
             tick,
         ));
         Ok(())
+    }
+
+    /// Latches the e-stop on the loop's next tick, whoever asks (the caller checks who may).
+    /// Returns the request's number: the e-stop is applied once
+    /// [`Snapshot::stops_applied`](super::snapshot::Snapshot) reaches it.
+    pub fn request_stop(&self) -> u64 {
+        self.stops.fetch_add(1, Ordering::SeqCst) + 1
+    }
+
+    /// The number of e-stop requests so far (read by the loop every tick).
+    pub fn stops(&self) -> u64 {
+        self.stops.load(Ordering::SeqCst)
     }
 
     /// Stores a command from the server machine's gamepad (ignored unless it is the active source).
@@ -320,6 +405,12 @@ impl Desk {
         &self,
         event: Event,
     ) -> Result<oneshot::Receiver<Result<(), EventError>>, ProtocolError> {
+        if event == Event::Estop {
+            self.request_stop();
+            let (reply, rx) = oneshot::channel();
+            let _ = reply.send(Ok(()));
+            return Ok(rx);
+        }
         if !self.accepts(GAMEPAD_SESSION, &event) {
             return Err(ProtocolError::new(
                 "source_inactive",
@@ -388,15 +479,33 @@ mod tests {
             Err(ClaimError::Busy)
         );
         assert_eq!(
-            desk.browser_command(2, 1, [0.0; 6], true, 0.0)
-                .map_err(|e| e.code),
+            desk.browser_command(
+                2,
+                BrowserCommand {
+                    seq: 1,
+                    axes: [0.0; 6],
+                    deadman: true,
+                    sent: None
+                },
+                0.0
+            )
+            .map_err(|e| e.code),
             Err("read_only")
         );
         assert_eq!(desk.claim(2, "secret", true, tx2), Ok(()));
         assert!(rx1.try_recv().expect("told").contains("taken_over"));
         assert!(!desk.is_operator(1) && desk.is_operator(2));
-        desk.browser_command(2, 7, [0.1; 6], true, 1.0)
-            .expect("operator");
+        desk.browser_command(
+            2,
+            BrowserCommand {
+                seq: 7,
+                axes: [0.1; 6],
+                deadman: true,
+                sent: None,
+            },
+            1.0,
+        )
+        .expect("operator");
         let (input, info) = desk.operator_input();
         assert_eq!(info.command_seq, Some(7));
         assert!(input.command.is_some_and(|c| c.deadman));
@@ -405,13 +514,87 @@ mod tests {
         assert!(!info.connected && input.session.is_none() && input.command.is_none());
     }
 
+    fn command(seq: u64, deadman: bool, sent: Option<f64>) -> BrowserCommand {
+        BrowserCommand {
+            seq,
+            axes: [0.2; 6],
+            deadman,
+            sent,
+        }
+    }
+
+    #[test]
+    fn an_older_seq_never_overrides_a_newer_one() {
+        let (desk, _rx) = Desk::new("t".into());
+        let (tx, _r) = mpsc::channel(4);
+        desk.claim(1, "t", false, tx).expect("claim");
+        desk.browser_command(1, command(5, true, None), 0.0)
+            .expect("first");
+        for seq in [5, 4, 0] {
+            assert_eq!(
+                desk.browser_command(1, command(seq, false, None), 0.1)
+                    .map_err(|e| e.code),
+                Err("stale_seq")
+            );
+        }
+        let (input, _) = desk.operator_input();
+        assert_eq!(input.command.map(|c| (c.seq, c.deadman)), Some((5, true)));
+        desk.browser_command(1, command(6, false, None), 0.2)
+            .expect("newer");
+        assert_eq!(desk.operator_input().0.command.map(|c| c.seq), Some(6));
+    }
+
+    #[test]
+    fn a_command_that_arrives_late_is_as_old_as_it_was_sent() {
+        let (desk, _rx) = Desk::new("t".into());
+        let (tx, _r) = mpsc::channel(4);
+        desk.claim(1, "t", false, tx).expect("claim");
+        // The client's clock is 1000 s ahead of ours; commands take 2 ms to arrive.
+        for k in 0..50u64 {
+            let sent = 1000.0 + k as f64 * 0.02;
+            desk.browser_command(1, command(k + 1, true, Some(sent)), sent - 1000.0 + 0.002)
+                .expect("command");
+        }
+        let received = desk.operator_input().0.command.map(|c| c.received);
+        assert!(
+            received.is_some_and(|r| (r - (49.0 * 0.02 + 0.002)).abs() < 1e-9),
+            "{received:?}"
+        );
+        // The process stalls for 1 s: a command sent before the stall arrives after it.
+        let sent = 1000.0 + 50.0 * 0.02;
+        desk.browser_command(1, command(51, true, Some(sent)), 2.0)
+            .expect("late command");
+        let c = desk.operator_input().0.command.expect("stored");
+        assert!(
+            (c.received - (sent - 1000.0 + 0.002)).abs() < 2e-3,
+            "stamped when it was sent ({}), not when it arrived (2.0)",
+            c.received
+        );
+        // Without a send time, the arrival time stands.
+        desk.browser_command(1, command(52, true, None), 2.5)
+            .expect("command");
+        assert_eq!(
+            desk.operator_input().0.command.map(|c| c.received),
+            Some(2.5)
+        );
+    }
+
     #[test]
     fn switching_source_drops_old_commands() {
         let (desk, _rx) = Desk::new("t".into());
         let (tx, _r) = mpsc::channel(4);
         desk.claim(1, "t", false, tx).expect("claim");
-        desk.browser_command(1, 1, [0.5; 6], true, 0.0)
-            .expect("cmd");
+        desk.browser_command(
+            1,
+            BrowserCommand {
+                seq: 1,
+                axes: [0.5; 6],
+                deadman: true,
+                sent: None,
+            },
+            0.0,
+        )
+        .expect("cmd");
         assert_eq!(
             desk.set_source(1, InputSource::ServerGamepad)
                 .map_err(|e| e.code),
@@ -425,8 +608,17 @@ mod tests {
             "no command carried over"
         );
         assert_eq!(
-            desk.browser_command(1, 2, [0.0; 6], false, 0.0)
-                .map_err(|e| e.code),
+            desk.browser_command(
+                1,
+                BrowserCommand {
+                    seq: 2,
+                    axes: [0.0; 6],
+                    deadman: false,
+                    sent: None
+                },
+                0.0
+            )
+            .map_err(|e| e.code),
             Err("source_inactive")
         );
     }
@@ -438,7 +630,8 @@ mod tests {
             desk.gamepad_request(Event::Estop).is_ok(),
             "e-stop from the pad, even with nobody operating"
         );
-        assert!(rx.try_recv().is_ok_and(|r| r.session == GAMEPAD_SESSION));
+        assert_eq!(desk.stops(), 1, "as a stop request, not through the queue");
+        assert!(rx.try_recv().is_err());
         assert_eq!(
             desk.gamepad_request(Event::CycleGroup)
                 .map(|_| ())

@@ -119,6 +119,12 @@ impl Console {
             .await
             .with_context(|| format!("cannot listen on {bind}"))?;
         let addr = listener.local_addr()?;
+        // Every state and reply is a small frame that must go out at once: no Nagle delay.
+        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::warn!("cannot set TCP_NODELAY on a connection: {e}");
+            }
+        });
         let gamepad = crate::gamepad::spawn(&config.gamepad, Arc::clone(&desk), clock);
         let app = crate::web::app(&config, Arc::clone(&system), desk, clock, snap_rx);
         let router = crate::web::router(app);
@@ -197,25 +203,70 @@ fn initial_snapshot(system: &Arc<System>, config: &Config) -> Snapshot {
         motion: Default::default(),
         stats: Default::default(),
         object_axes: c.object_axes(),
+        stops_applied: 0,
     }
 }
 
-/// Resolves on Ctrl-C (SIGINT) or SIGTERM.
-async fn shutdown_signal() -> anyhow::Result<()> {
+/// Set when something went wrong that the console cannot run on with (a panic anywhere).
+static FATAL: tokio::sync::Notify = tokio::sync::Notify::const_new();
+static FATAL_SET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Tells `serve` to stop the console (every base gets zero) and exit with an error.
+pub fn fatal() {
+    FATAL_SET.store(true, std::sync::atomic::Ordering::SeqCst);
+    FATAL.notify_one();
+}
+
+/// Makes a panic in any thread stop the console: the panic is reported as usual, then
+/// [`fatal`] asks `serve` to send every base zero and exit.
+fn stop_on_panic() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        report(info);
+        fatal();
+    }));
+}
+
+/// Why the console stops.
+#[derive(Clone, Copy, Debug)]
+enum Ending {
+    /// A signal asked it to (its name).
+    Signal(&'static str),
+    /// A panic somewhere.
+    Fatal,
+}
+
+/// Resolves on SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal closed) or SIGQUIT, or on
+/// [`fatal`]: each of them stops every robot before the process exits.
+async fn shutdown_signal() -> anyhow::Result<Ending> {
     #[cfg(unix)]
     {
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .context("cannot watch for SIGTERM")?;
-        tokio::select! {
-            r = tokio::signal::ctrl_c() => r.context("cannot wait for Ctrl-C")?,
-            _ = term.recv() => {}
-        }
+        use tokio::signal::unix::{SignalKind, signal};
+        let watch = |kind: SignalKind, name: &str| {
+            signal(kind).with_context(|| format!("cannot watch for {name}"))
+        };
+        let mut term = watch(SignalKind::terminate(), "SIGTERM")?;
+        let mut hup = watch(SignalKind::hangup(), "SIGHUP")?;
+        let mut quit = watch(SignalKind::quit(), "SIGQUIT")?;
+        let mut int = watch(SignalKind::interrupt(), "SIGINT")?;
+        Ok(tokio::select! {
+            _ = int.recv() => Ending::Signal("SIGINT"),
+            _ = term.recv() => Ending::Signal("SIGTERM"),
+            _ = hup.recv() => Ending::Signal("SIGHUP"),
+            _ = quit.recv() => Ending::Signal("SIGQUIT"),
+            _ = FATAL.notified() => Ending::Fatal,
+        })
     }
     #[cfg(not(unix))]
-    tokio::signal::ctrl_c()
-        .await
-        .context("cannot wait for Ctrl-C")?;
-    Ok(())
+    {
+        Ok(tokio::select! {
+            r = tokio::signal::ctrl_c() => {
+                r.context("cannot wait for Ctrl-C")?;
+                Ending::Signal("Ctrl-C")
+            }
+            _ = FATAL.notified() => Ending::Fatal,
+        })
+    }
 }
 
 /// `coop-teleop serve`: runs the console until Ctrl-C or SIGTERM.
@@ -226,6 +277,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .try_init();
+    stop_on_panic();
     let (config, system, source) = load_config(args.config.as_deref())?;
     let bind = args.bind.unwrap_or_else(|| config.server.bind.clone());
     let token = args.operator_token.unwrap_or_else(random_token);
@@ -253,9 +305,16 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         }
         use std::io::Write;
         let _ = std::io::stdout().flush();
-        shutdown_signal().await?;
-        tracing::info!("shutting down: stopping all bases");
+        let ending = shutdown_signal().await?;
+        let why = match ending {
+            Ending::Signal(name) => name,
+            Ending::Fatal => "internal error",
+        };
+        tracing::info!("shutting down ({why}): stopping all bases");
         console.shutdown().await;
+        if matches!(ending, Ending::Fatal) || FATAL_SET.load(std::sync::atomic::Ordering::SeqCst) {
+            anyhow::bail!("the console stopped after an internal error (every base was sent zero)");
+        }
         Ok(())
     })
 }

@@ -65,6 +65,8 @@ pub struct Snapshot {
     pub stats: LoopStats,
     /// Group-4 object motion axes.
     pub object_axes: (AxesFrame, AxesFrame),
+    /// E-stop requests latched so far (see [`Desk::request_stop`](super::desk::Desk::request_stop)).
+    pub stops_applied: u64,
 }
 
 #[derive(Serialize)]

@@ -11,7 +11,7 @@
 use super::App;
 use crate::control::Event;
 use crate::protocol::{ClientMessage, ProtocolError, error_json, parse};
-use crate::runtime::desk::ClaimError;
+use crate::runtime::desk::{BrowserCommand, ClaimError};
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Query, State};
 use axum::response::Response;
@@ -26,6 +26,8 @@ pub const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
 /// Transport limit: a frame larger than this closes the connection (the protocol limit,
 /// `server.max_message_bytes`, is enforced with an error frame below it).
 pub const TRANSPORT_LIMIT: usize = 1 << 20;
+/// Slots of a connection's reply queue that pongs may not take.
+const RESERVED_REPLIES: usize = 16;
 /// Server pings keep idle connections alive and detect dead ones.
 const PING_EVERY: Duration = Duration::from_secs(5);
 
@@ -198,16 +200,38 @@ async fn read_loop(
         let text = match frame {
             Ok(Message::Text(t)) => t,
             Ok(Message::Binary(_)) => {
-                reply(error_json(
-                    "bad_message",
-                    "binary frames are not part of the protocol: send JSON text",
-                ));
+                if bucket.take() {
+                    reply(error_json(
+                        "bad_message",
+                        "binary frames are not part of the protocol: send JSON text",
+                    ));
+                }
                 continue;
             }
             Ok(Message::Close(_)) | Err(_) => break,
             Ok(Message::Ping(_) | Message::Pong(_)) => continue,
         };
-        if !bucket.take() {
+        if text.len() > limit {
+            if bucket.take() {
+                reply(error_json(
+                    "too_large",
+                    &format!("message of {} bytes; the limit is {limit}", text.len()),
+                ));
+            }
+            continue;
+        }
+        let msg = match parse(text.as_str()) {
+            Ok(m) => m,
+            Err(e) => {
+                if bucket.take() {
+                    reply(e.to_json());
+                }
+                continue;
+            }
+        };
+        // Stops (an e-stop, a released deadman) are never rate limited: a burst of other
+        // messages must not be able to push a stop out.
+        if !msg.is_stop() && !bucket.take() {
             let now = Instant::now();
             if bucket
                 .warned
@@ -224,27 +248,19 @@ async fn read_loop(
             }
             continue;
         }
-        if text.len() > limit {
-            reply(error_json(
-                "too_large",
-                &format!("message of {} bytes; the limit is {limit}", text.len()),
-            ));
-            continue;
-        }
-        if let Err(e) = handle(text.as_str(), id, app, &direct) {
+        if let Err(e) = handle(msg, id, app, &direct) {
             reply(e.to_json());
         }
     }
 }
 
 fn handle(
-    text: &str,
+    msg: ClientMessage,
     id: u64,
     app: &Arc<App>,
     direct: &mpsc::Sender<String>,
 ) -> Result<(), ProtocolError> {
     let desk = &app.desk;
-    let msg = parse(text)?;
     if msg.needs_operator() && !desk.is_operator(id) {
         return Err(ProtocolError::new(
             "read_only",
@@ -252,12 +268,32 @@ fn handle(
         ));
     }
     let event = match msg {
-        ClientMessage::Command { seq, axes, deadman } => {
-            return desk.browser_command(id, seq, axes, deadman, app.clock.now());
+        ClientMessage::Command {
+            seq,
+            axes,
+            deadman,
+            t,
+        } => {
+            let command = BrowserCommand {
+                seq,
+                axes,
+                deadman,
+                sent: t,
+            };
+            return desk.browser_command(id, command, app.clock.now());
+        }
+        ClientMessage::Estop => {
+            acknowledge_stop(app, desk.request_stop(), direct.clone());
+            return Ok(());
         }
         ClientMessage::Ping { t } => {
-            let pong = serde_json::json!({"type": "pong", "t": t, "server_time": app.clock.now()});
-            let _ = direct.try_send(pong.to_string());
+            // Pongs never take the last slots of the reply queue: errors and acknowledgements
+            // (of an e-stop above all) still get through to a client that floods pings.
+            if direct.capacity() > RESERVED_REPLIES {
+                let pong =
+                    serde_json::json!({"type": "pong", "t": t, "server_time": app.clock.now()});
+                let _ = direct.try_send(pong.to_string());
+            }
             return Ok(());
         }
         ClientMessage::Claim { token, takeover } => {
@@ -275,7 +311,6 @@ fn handle(
         ClientMessage::CycleGroup => Event::CycleGroup,
         ClientMessage::CycleTarget => Event::CycleTarget,
         ClientMessage::Select { group, targets } => Event::Select { group, targets },
-        ClientMessage::Estop => Event::Estop,
         ClientMessage::Reset => Event::Reset,
         ClientMessage::Options {
             translation_axes,
@@ -300,4 +335,26 @@ fn handle(
         let _ = direct.try_send(text);
     });
     Ok(())
+}
+
+/// Sends `{"type":"ack","request":"estop","tick":N}` once the loop has latched e-stop request
+/// `n` (at tick N). The state stream shows the latched e-stop too, so a client whose reply
+/// queue is full loses only the acknowledgement, never the stop.
+fn acknowledge_stop(app: &Arc<App>, n: u64, direct: mpsc::Sender<String>) {
+    let mut snapshots = app.snapshots.clone();
+    tokio::spawn(async move {
+        let applied = tokio::time::timeout(
+            Duration::from_secs(2),
+            snapshots.wait_for(|s| s.stops_applied >= n),
+        )
+        .await;
+        let text = match applied {
+            Ok(Ok(s)) => serde_json::json!({
+                "type": "ack", "request": "estop", "tick": s.output.tick,
+            })
+            .to_string(),
+            _ => error_json("busy", "the control loop did not latch the e-stop in time"),
+        };
+        let _ = direct.try_send(text);
+    });
 }

@@ -3,6 +3,8 @@
 //! observers that read the state stream).
 #![allow(dead_code)]
 
+pub mod rosbridge;
+
 use futures_util::stream::{SplitSink, SplitStream};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
@@ -72,13 +74,25 @@ impl Server {
     }
 
     /// Sends SIGTERM and waits for a clean exit.
-    pub fn terminate(mut self) -> std::process::ExitStatus {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
+    pub fn terminate(self) -> std::process::ExitStatus {
+        self.signal_and_wait("TERM")
+    }
+
+    /// Sends the signal `name` (`"HUP"`, `"QUIT"`, ...) and waits for the process to exit.
+    pub fn signal_and_wait(mut self, name: &str) -> std::process::ExitStatus {
+        self.signal(name);
         let status = self.child.wait().expect("wait for the server");
         std::mem::forget(self);
         status
+    }
+
+    /// Sends the signal `name` (`"STOP"`, `"CONT"`, ...) to the server.
+    pub fn signal(&self, name: &str) {
+        let sent = Command::new("kill")
+            .args([&format!("-{name}"), &self.child.id().to_string()])
+            .status()
+            .expect("run kill");
+        assert!(sent.success(), "kill -{name}");
     }
 }
 
@@ -181,6 +195,17 @@ impl Client {
             .expect("send");
     }
 
+    /// Sends every message back to back and flushes once (a burst, as fast as the socket goes).
+    pub async fn send_burst(&self, messages: impl IntoIterator<Item = Value>) {
+        let mut sink = self.sink.lock().await;
+        for v in messages {
+            sink.feed(Message::Text(v.to_string().into()))
+                .await
+                .expect("send");
+        }
+        sink.flush().await.expect("flush");
+    }
+
     pub async fn send_raw(&self, m: Message) {
         self.sink.lock().await.send(m).await.expect("send");
     }
@@ -236,6 +261,30 @@ impl Client {
     }
 
     /// The first `error` frame with `code`, within 5 s.
+    /// The first frame (of any type, kept ones first) for which `pred` holds, within `secs`.
+    pub async fn frame_where(
+        &mut self,
+        secs: f64,
+        what: &str,
+        mut pred: impl FnMut(&Value) -> bool,
+    ) -> Value {
+        if let Some(i) = self.others.iter().position(&mut pred) {
+            return self.others.remove(i);
+        }
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+        loop {
+            let v = tokio::time::timeout_at(deadline, self.next())
+                .await
+                .unwrap_or_else(|_| panic!("no frame with {what} within {secs} s"));
+            if pred(&v) {
+                return v;
+            }
+            if v["type"] != "state" {
+                self.others.push(v);
+            }
+        }
+    }
+
     pub async fn error(&mut self, code: &str) -> Value {
         let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
         loop {
@@ -298,6 +347,7 @@ impl Operator {
             Arc::clone(&seq),
             Arc::clone(&client.sink),
         );
+        let epoch = std::time::Instant::now();
         let task = tokio::spawn(async move {
             let mut every = tokio::time::interval(Duration::from_millis(20));
             loop {
@@ -307,8 +357,10 @@ impl Operator {
                     continue;
                 }
                 let n = q.fetch_add(1, Ordering::SeqCst) + 1;
-                let msg =
-                    json!({"type": "command", "seq": n, "axes": st.axes, "deadman": st.deadman});
+                // `t`: the send time, as the browser sends it (its own clock, seconds).
+                let t = epoch.elapsed().as_secs_f64();
+                let msg = json!({"type": "command", "seq": n, "axes": st.axes,
+                    "deadman": st.deadman, "t": t});
                 if sink
                     .lock()
                     .await

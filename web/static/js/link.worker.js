@@ -42,7 +42,8 @@ function sendCommand(force) {
   const deadman = fresh && input.deadman;
   const axes = deadman ? input.axes : [0, 0, 0, 0, 0, 0];
   seq += 1;
-  if (conn.send({ type: 'command', seq, axes, deadman })) sent.push(performance.now());
+  // `t`: our send time, so the server can tell a command that sat in a buffer from a fresh one.
+  if (conn.send({ type: 'command', seq, axes, deadman, t: performance.now() / 1000 })) sent.push(performance.now());
   if (force) post('link', snapshot());
 }
 
