@@ -11,7 +11,10 @@
 //! then sends commands; on shutdown it is dropped, which must stop its robots (a zero velocity
 //! to every base) as far as its transport allows.
 
-use crate::control::Stamped;
+use crate::control::safety::OperatorInput;
+use crate::control::{
+    ArmFeedback, BaseFeedback, Controller, Event, Stamped, TickInput, TickOutput,
+};
 use crate::geometry::{BaseVelocity, Iso};
 use serde::Serialize;
 use std::time::Instant;
@@ -117,9 +120,121 @@ pub trait PoseSource: Send {
     fn link(&self, now: f64) -> Link;
 }
 
-/// Something with its own dynamics, advanced by the control loop before feedback is read
-/// (the embedded simulator).
+/// The ground truth of the held object that a simulated back end knows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectTruth {
+    /// The arms holding it.
+    pub grasp: u64,
+    /// True object frame (from the true EEs).
+    pub world_from_object: Iso,
+    /// Largest change of a pairwise true EE distance since the grasp began, metres.
+    pub strain: f64,
+    /// Largest strain seen since the grasp began, metres.
+    pub max_strain: f64,
+}
+
+/// Something with its own dynamics that the control loop drives around every tick (the
+/// embedded simulator). Lifecycle per tick: `advance` before feedback is read, `after_tick`
+/// once the tick's commands have been sent.
 pub trait Steppable: Send {
     /// Advances the dynamics to `now`.
     fn advance(&mut self, now: f64);
+    /// Hears what the controller decided on this tick. The simulator takes the held grasp
+    /// (`grasp`, `None` when nothing is held) from it to measure the object's true strain.
+    fn after_tick(&mut self, _grasp: Option<u64>) {}
+    /// The ground truth of the held object, if this back end knows it.
+    fn object_truth(&self) -> Option<ObjectTruth> {
+        None
+    }
+}
+
+/// The robot and localisation back ends the loop drives.
+pub struct Backends {
+    /// One per base, in system order.
+    pub bases: Vec<Box<dyn MobileBase>>,
+    /// One per arm, in system order.
+    pub arms: Vec<Box<dyn Manipulator>>,
+    /// Base localisation.
+    pub poses: Box<dyn PoseSource>,
+    /// Things with dynamics to advance each tick.
+    pub steppers: Vec<Box<dyn Steppable>>,
+}
+
+/// What one tick read from the back ends and decided.
+#[derive(Clone, Debug)]
+pub struct TickRecord {
+    /// The controller's output.
+    pub output: TickOutput,
+    /// Per arm: the EE feedback the tick used.
+    pub mount_from_ee: Vec<Option<Stamped>>,
+    /// Per base: its link.
+    pub base_links: Vec<Link>,
+    /// Per arm: its link.
+    pub arm_links: Vec<Link>,
+    /// The held object's ground truth, when a simulator knows it.
+    pub truth: Option<ObjectTruth>,
+}
+
+impl Backends {
+    /// One control tick at `now`: advances whatever has dynamics, reads localisation and
+    /// feedback, runs the controller, sends every command, and tells the back ends what was
+    /// decided. `poses` is scratch space (one slot per base). The same code path serves the
+    /// real-time loop and `coop-teleop bench`.
+    pub fn tick(
+        &mut self,
+        controller: &mut Controller,
+        now: f64,
+        operator: OperatorInput,
+        events: Vec<Event>,
+        poses: &mut Vec<Option<Stamped>>,
+    ) -> TickRecord {
+        let (n, m) = (controller.system().n(), controller.system().m());
+        poses.resize(m, None);
+        for s in &mut self.steppers {
+            s.advance(now);
+        }
+        self.poses.poses(now, poses);
+        let base_links: Vec<Link> = self.bases.iter().map(|b| b.link(now)).collect();
+        let arm_links: Vec<Link> = self.arms.iter().map(|a| a.link(now)).collect();
+        let mount_from_ee: Vec<Option<Stamped>> = self.arms.iter().map(|a| a.ee_pose()).collect();
+        let input = TickInput {
+            time: now,
+            operator,
+            events,
+            bases: (0..m)
+                .map(|j| BaseFeedback {
+                    world_from_body: poses[j],
+                    link_ok: base_links[j].up,
+                })
+                .collect(),
+            arms: (0..n)
+                .map(|i| ArmFeedback {
+                    mount_from_ee: mount_from_ee[i],
+                    link_ok: arm_links[i].up,
+                })
+                .collect(),
+        };
+        let output = controller.step(&input);
+        for (b, v) in self.bases.iter_mut().zip(&output.base_commands) {
+            b.set_velocity(now, *v);
+        }
+        for (a, t) in self.arms.iter_mut().zip(&output.arm_targets) {
+            if let Some(t) = t {
+                a.set_target(now, t);
+            }
+        }
+        let grasp = output.object.as_ref().filter(|o| o.held).map(|o| o.grasp);
+        let mut truth = None;
+        for s in &mut self.steppers {
+            s.after_tick(grasp);
+            truth = truth.or_else(|| s.object_truth());
+        }
+        TickRecord {
+            output,
+            mount_from_ee,
+            base_links,
+            arm_links,
+            truth,
+        }
+    }
 }

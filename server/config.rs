@@ -50,8 +50,9 @@ pub struct ControlConfig {
     pub watchdog_s: f64,
     /// A base pose older than this is stale: cooperative motion freezes, seconds. Default 0.25.
     pub localisation_timeout_s: f64,
-    /// How far ahead (seconds at the commanded rate) a step is checked against the arms' reach;
-    /// motion slows smoothly as a target nears its limit. Default 0.25.
+    /// In the stop prediction that limits every cooperative step, how long the requested step
+    /// is assumed to go on before every base brakes, seconds (0: one tick). Longer is more
+    /// cautious. Default 0.1.
     pub reach_lookahead_s: f64,
     /// Extrapolate each base pose from its capture time to now with the base's commanded
     /// velocity, so localisation latency does not strain the object. Default true.
@@ -65,6 +66,10 @@ pub struct ControlConfig {
     pub speeds: SpeedConfig,
     /// How follower bases keep formation in groups 5 and 6.
     pub follower: FollowerConfig,
+    /// Margins of the predictive limits.
+    pub limits: LimitsConfig,
+    /// The measured strain guard.
+    pub strain: StrainConfig,
 }
 
 impl Default for ControlConfig {
@@ -73,12 +78,14 @@ impl Default for ControlConfig {
             rate_hz: 250.0,
             watchdog_s: 0.2,
             localisation_timeout_s: 0.25,
-            reach_lookahead_s: 0.25,
+            reach_lookahead_s: 0.1,
             extrapolate_localisation: true,
             object_translation_axes: crate::geometry::AxesFrame::World,
             object_rotation_axes: crate::geometry::AxesFrame::Local,
             speeds: SpeedConfig::default(),
             follower: FollowerConfig::default(),
+            limits: LimitsConfig::default(),
+            strain: StrainConfig::default(),
         }
     }
 }
@@ -133,13 +140,13 @@ pub enum FollowerLaw {
 pub struct FollowerConfig {
     /// "closed_loop" (default) or "open_loop" (the paper's baseline).
     pub law: FollowerLaw,
-    /// Proportional gain on position error, 1/s. Default 1.5.
+    /// Proportional gain on the (predicted) position error, 1/s. Default 2.5.
     pub kp: f64,
-    /// Integral gain on position error, 1/s². Default 0.4.
+    /// Integral gain on position error, 1/s². Default 1.0.
     pub ki: f64,
-    /// Proportional gain on heading error, 1/s. Default 2.0.
+    /// Proportional gain on heading error, 1/s. Default 2.5.
     pub kp_yaw: f64,
-    /// Integral gain on heading error, 1/s². Default 0.4.
+    /// Integral gain on heading error, 1/s². Default 1.0.
     pub ki_yaw: f64,
     /// Saturation of each integral term's contribution, m/s (rad/s for yaw). Default 0.1.
     pub integral_limit: f64,
@@ -147,19 +154,84 @@ pub struct FollowerConfig {
     pub unicycle_ky: f64,
     /// Unicycle law: gain on the heading error, 1/m. Default 2.0.
     pub unicycle_ktheta: f64,
+    /// With the formation at rest, position errors up to this are not corrected, metres.
+    /// Default 0.003.
+    pub deadband_m: f64,
+    /// With the formation at rest, heading errors up to this are not corrected, radians.
+    /// Default 0.005.
+    pub deadband_rad: f64,
 }
 
 impl Default for FollowerConfig {
     fn default() -> Self {
         FollowerConfig {
             law: FollowerLaw::ClosedLoop,
-            kp: 1.5,
-            ki: 0.4,
-            kp_yaw: 2.0,
-            ki_yaw: 0.4,
+            kp: 4.0,
+            ki: 2.0,
+            kp_yaw: 4.0,
+            ki_yaw: 2.0,
             integral_limit: 0.1,
             unicycle_ky: 4.0,
             unicycle_ktheta: 2.0,
+            deadband_m: 0.003,
+            deadband_rad: 0.005,
+        }
+    }
+}
+
+/// Margins of the predictive limits (`[control.limits]`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// The margin every grasping target keeps from its reach boundary, metres: the motion
+    /// stops where a target would come closer if every base braked now. Default 0.005.
+    pub reach_floor_m: f64,
+    /// Motion slows down over this much more margin before it stops, metres. Default 0.03.
+    pub reach_soft_m: f64,
+    /// Fraction of each arm's EE speed kept free (for gait sway, noise and the arm's own
+    /// feedback): the step's steady-state EE speed stays below the rest. Default 0.15.
+    pub arm_speed_headroom: f64,
+    /// Fraction of each follower's velocity and acceleration limits kept free for its
+    /// feedback: the step's feed-forward stays below the rest. Default 0.25.
+    pub follower_headroom: f64,
+    /// An arm that lags its target by more than this (measured EE vs target) slows the step,
+    /// metres. Default 0.01.
+    pub arm_lag_slow_m: f64,
+    /// ... and stops it when it lags by this much, metres. Default 0.03.
+    pub arm_lag_stop_m: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        LimitsConfig {
+            reach_floor_m: 0.005,
+            reach_soft_m: 0.03,
+            arm_speed_headroom: 0.15,
+            follower_headroom: 0.25,
+            arm_lag_slow_m: 0.01,
+            arm_lag_stop_m: 0.03,
+        }
+    }
+}
+
+/// The measured strain guard (`[control.strain]`): the pairwise distances of the grasping EEs
+/// (from their feedback and the bases' poses) against their values when the object was
+/// established.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StrainConfig {
+    /// Above this the state warns, metres. Default 0.006.
+    pub warn_m: f64,
+    /// Above this cooperative motion freezes (until the strain is back below `warn_m`),
+    /// metres. Default 0.015.
+    pub freeze_m: f64,
+}
+
+impl Default for StrainConfig {
+    fn default() -> Self {
+        StrainConfig {
+            warn_m: 0.006,
+            freeze_m: 0.015,
         }
     }
 }
@@ -203,6 +275,8 @@ pub struct LocalisationConfig {
     pub simulator: SimMocapConfig,
     /// OptiTrack NatNet client settings.
     pub natnet: crate::natnet::NatNetConfig,
+    /// The pose filter every base pose goes through.
+    pub filter: FilterConfig,
 }
 
 impl Default for LocalisationConfig {
@@ -211,6 +285,69 @@ impl Default for LocalisationConfig {
             source: LocalisationSource::Simulator,
             simulator: SimMocapConfig::default(),
             natnet: crate::natnet::NatNetConfig::default(),
+            filter: FilterConfig::default(),
+        }
+    }
+}
+
+/// The pose filter (`[localisation.filter]`), a Kalman filter per base (see
+/// [`crate::control::filter`]). The noise figures are what the filter assumes: set them to what
+/// your motion capture delivers (Motive shows its residuals), and raise the process noises if
+/// your bases do much the dynamics model does not know.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    /// Filter base poses. Default true.
+    pub enabled: bool,
+    /// Standard deviation of one position sample, per axis, metres. Default 0.0005.
+    pub position_noise_m: f64,
+    /// Standard deviation of one orientation sample, per axis, radians. Default 0.002.
+    pub angle_noise_rad: f64,
+    /// Acceleration the base's dynamics model does not predict (white noise), m/s² per √Hz.
+    /// Higher follows surprises faster and smooths less. Default 0.3.
+    pub acceleration_noise: f64,
+    /// Yaw acceleration the model does not predict, rad/s² per √Hz. Default 0.05.
+    pub yaw_acceleration_noise: f64,
+    /// Roll and pitch acceleration (a base tilting), rad/s² per √Hz: bases stay level, so
+    /// their tilt can be smoothed hard. Default 0.001.
+    pub tilt_acceleration_noise: f64,
+    /// Track legged bases' gait sway at their gait frequency (`[unit.base.dynamics] gait_hz`).
+    /// Default true.
+    pub track_sway: bool,
+    /// How fast the sway's amplitude and phase may wander, as a fraction of the amplitude
+    /// expected at the base's speed, per √s. Default 2.
+    pub sway_noise: f64,
+    /// How far the base's speed may be from what its dynamics model says when the filter
+    /// starts, m/s (rad/s; a tenth of it for roll and pitch). Default 0.05.
+    pub initial_speed_sigma: f64,
+    /// A sample further than this from the estimate restarts the filter, metres. Default 0.2.
+    pub reset_distance_m: f64,
+    /// A sample turned further than this from the estimate restarts the filter, radians.
+    /// Default 0.35.
+    pub reset_angle_rad: f64,
+    /// A gap between samples longer than this restarts the filter, seconds. Default 0.5.
+    pub reset_gap_s: f64,
+    /// After a (re)start the filter settles this long before an object is established from
+    /// its estimate (cooperative modes wait, saying so), seconds. Default 1.
+    pub settle_s: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        FilterConfig {
+            enabled: true,
+            position_noise_m: 0.0005,
+            angle_noise_rad: 0.002,
+            acceleration_noise: 0.001,
+            yaw_acceleration_noise: 0.003,
+            tilt_acceleration_noise: 0.0003,
+            track_sway: true,
+            sway_noise: 0.5,
+            initial_speed_sigma: 0.05,
+            reset_distance_m: 0.2,
+            reset_angle_rad: 0.35,
+            reset_gap_s: 0.5,
+            settle_s: 1.0,
         }
     }
 }
@@ -353,9 +490,76 @@ pub struct BaseConfig {
     /// NatNet: the Motive streaming id, used instead of the name when given.
     #[serde(default)]
     pub rigid_body_id: Option<i32>,
+    /// How the base responds to velocity commands: what the controller's predictions use.
+    #[serde(default)]
+    pub dynamics: DynamicsConfig,
     /// Simulation of this base.
     #[serde(default)]
     pub sim: SimBaseConfig,
+}
+
+/// How a base responds to its velocity commands (`[unit.base.dynamics]`): the parameters the
+/// controller predicts a base's motion and its stopping distance with. Measure them on the
+/// robot (a step response of its velocity command: the time until it starts to move is the
+/// delay, the time it then takes to reach 63 % of the commanded speed the time constant).
+/// Every field is optional: for a simulated base the default is the simulator's own value
+/// (`[unit.base.sim]`), for a real one a conservative value for its kind.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DynamicsConfig {
+    /// Command transport delay, seconds. Default: simulated, as `[unit.base.sim]`; real, 0.03
+    /// (0.1 legged).
+    pub delay_s: Option<f64>,
+    /// First-order lag of the velocity behind the command, seconds. Default: simulated, as
+    /// `[unit.base.sim]`; real, 0.1 (0.3 legged).
+    pub time_constant_s: Option<f64>,
+    /// Largest fraction by which the achieved speed may differ from the command: the limits
+    /// keep that much room. Default 0.05 (0.1 legged).
+    pub speed_tolerance: Option<f64>,
+    /// Sideways gait sway amplitude at full speed, metres (legged). Default: simulated, as
+    /// `[unit.base.sim]`; real legged, 0.02; others 0.
+    pub gait_sway_m: Option<f64>,
+    /// Gait frequency, Hz (legged). Default: simulated, as `[unit.base.sim]`; real, 3.
+    pub gait_hz: Option<f64>,
+    /// The base's own deceleration limit (its driver's), forward, lateral m/s², yaw rad/s²:
+    /// the stop predictions then brake no faster. Default: simulated, none (the simulator's
+    /// bases brake with their lag alone); real, `max_accel`.
+    pub max_decel: Option<[f64; 3]>,
+}
+
+/// The simulator's model of one base, defaults applied.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimBaseModel {
+    /// Velocity lag, seconds.
+    pub time_constant_s: f64,
+    /// Command delay, seconds.
+    pub delay_s: f64,
+    /// Systematic speed error (fraction).
+    pub speed_error: f64,
+    /// Gait frequency, Hz.
+    pub gait_hz: f64,
+    /// Sway amplitude at full speed, metres (0 unless legged).
+    pub gait_sway_m: f64,
+}
+
+impl SimBaseConfig {
+    /// The simulator's model of a base of `kind` with this section (its defaults applied).
+    pub fn model(&self, kind: BaseKind) -> SimBaseModel {
+        let legged = kind == BaseKind::Legged;
+        SimBaseModel {
+            time_constant_s: self
+                .time_constant_s
+                .unwrap_or(if legged { 0.25 } else { 0.05 }),
+            delay_s: self.delay_s.unwrap_or(if legged { 0.06 } else { 0.0 }),
+            speed_error: self.speed_error.unwrap_or(if legged { 0.06 } else { 0.0 }),
+            gait_hz: self.gait_hz.unwrap_or(2.5),
+            gait_sway_m: if legged {
+                self.gait_sway_m.unwrap_or(0.02)
+            } else {
+                0.0
+            },
+        }
+    }
 }
 
 fn default_base_size() -> [f64; 3] {

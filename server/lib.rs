@@ -8,6 +8,7 @@
 //! that streams state to the web console.
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod control;

@@ -46,6 +46,33 @@ enum Command {
         /// The config file.
         file: PathBuf,
     },
+    /// Run the control benchmarks: deterministic simulated scenarios on every shipped config
+    /// (or the given ones), faster than real time, with a table of follower errors, grasp
+    /// strain, reach margins and speeds, and the goals checked.
+    Bench {
+        /// Config files (default: every simulated config in config/).
+        #[arg(long = "config")]
+        configs: Vec<PathBuf>,
+        /// Print one JSON object (scenarios, metrics, goals) instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Only scenarios of this group.
+        #[arg(long)]
+        group: Option<u8>,
+        /// Worker threads (default: the machine's cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run only the first scenario of this manoeuvre (with `--config`, and `--group`) and
+        /// print its time series as CSV, one row per tick.
+        #[arg(long, value_name = "MANOEUVRE")]
+        trace: Option<String>,
+        /// With `--trace`: the stick deflection of the scenario (1 or 0.5).
+        #[arg(long, default_value_t = 1.0)]
+        stick: f64,
+        /// With `--trace`: run the scenario without localisation noise.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// OptiTrack NatNet tools.
     #[command(subcommand)]
     Natnet(coop_teleop::natnet::cli::NatnetCommand),
@@ -94,6 +121,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", coop_teleop::cli::system_summary(&system));
             Ok(())
         }
+        Some(Command::Bench {
+            configs,
+            json,
+            group,
+            threads,
+            trace,
+            stick,
+            quiet,
+        }) => coop_teleop::bench::cli(
+            &configs,
+            json,
+            group,
+            threads,
+            trace.map(|m| (m, stick, !quiet)),
+        ),
         Some(Command::Natnet(cmd)) => coop_teleop::natnet::cli::run(cmd),
     }
 }

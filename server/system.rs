@@ -7,6 +7,7 @@
 use crate::config::{
     ArmConfig, BaseConfig, BaseKind, Config, ConfigError, ConfigIssue, FieldPath, UnitConfig,
 };
+use crate::control::dynamics::BaseDynamics;
 use crate::geometry::{BaseVelocity, Iso};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -87,20 +88,32 @@ impl Reach {
     /// The nearest point inside the reach (alternating projections onto the shell and the slab;
     /// exact when only one constraint is active, within a micrometre otherwise).
     pub fn clamp(&self, p_mount: &Vector3<f64>) -> Vector3<f64> {
+        self.clamp_inside(p_mount, 0.0)
+    }
+
+    /// The nearest point at least `inset` metres inside the reach (see [`Reach::clamp`]).
+    pub fn clamp_inside(&self, p_mount: &Vector3<f64>, inset: f64) -> Vector3<f64> {
+        // Aim a nanometre further in, so the clamped point is never outside by rounding.
+        let inside = inset.max(0.0) + 1e-9;
         let s = Vector3::from(self.shoulder);
         let mut p = *p_mount;
+        // A reach too small for the inset shrinks it to what fits.
+        let inside = inside
+            .min(0.5 * (self.max_radius - self.min_radius))
+            .min(0.5 * (self.z_max - self.z_min))
+            .max(0.0);
         for _ in 0..32 {
-            if self.margin(&p) >= -1e-9 {
+            if self.margin(&p) >= inside - 1e-9 {
                 break;
             }
-            p.z = p.z.clamp(self.z_min, self.z_max);
+            p.z = p.z.clamp(self.z_min + inside, self.z_max - inside);
             let d = p - s;
             let r = d.norm();
-            if r > self.max_radius {
-                p = s + d * (self.max_radius / r);
-            } else if r < self.min_radius {
+            if r > self.max_radius - inside {
+                p = s + d * ((self.max_radius - inside) / r);
+            } else if r < self.min_radius + inside {
                 let dir = if r > 1e-12 { d / r } else { Vector3::x() };
-                p = s + dir * self.min_radius;
+                p = s + dir * (self.min_radius + inside);
             }
         }
         p
@@ -170,6 +183,8 @@ pub struct Base {
     pub max_accel: BaseVelocity,
     /// Where the tracked rigid body sits on the base.
     pub base_from_body: Iso,
+    /// How it responds to velocity commands.
+    pub dynamics: BaseDynamics,
     /// Arms mounted on it.
     pub arms: Vec<usize>,
 }
@@ -233,7 +248,7 @@ impl System {
             }
             let base_index = uc.base.as_ref().map(|bc| {
                 validate_base(bc, &mut issue);
-                let b = build_base(ui, &uc.id, bc);
+                let b = build_base(ui, &uc.id, bc, uc.rosbridge.is_none());
                 bases.push(b);
                 bases.len() - 1
             });
@@ -542,15 +557,82 @@ fn validate_base(bc: &BaseConfig, issue: &mut impl FnMut(&[&str], String)) {
             "must be between -0.5 and 0.5".into(),
         );
     }
+    let d = &bc.dynamics;
+    if let Some(a) = d.max_decel
+        && !a.iter().all(|v| v.is_finite() && *v > 0.0 && *v <= 100.0)
+    {
+        issue(
+            &["base", "dynamics", "max_decel"],
+            format!("all three values must be > 0 and <= 100 (got {a:?})"),
+        );
+    }
+    for (k, v, max) in [
+        ("delay_s", d.delay_s, 2.0),
+        ("time_constant_s", d.time_constant_s, 5.0),
+        ("speed_tolerance", d.speed_tolerance, 0.5),
+        ("gait_sway_m", d.gait_sway_m, 0.5),
+        ("gait_hz", d.gait_hz, 20.0),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && v >= 0.0 && v <= max)
+        {
+            issue(
+                &["base", "dynamics", k],
+                format!("must be >= 0 and <= {max}"),
+            );
+        }
+    }
 }
 
-fn build_base(unit: usize, unit_id: &str, bc: &BaseConfig) -> Base {
+/// A base's dynamics: the config's values, else for a simulated base the simulator's, else
+/// conservative values for its kind (documented on [`crate::config::DynamicsConfig`]).
+fn base_dynamics(
+    bc: &BaseConfig,
+    simulated: bool,
+    max_velocity: BaseVelocity,
+    max_accel: BaseVelocity,
+) -> BaseDynamics {
+    let d = &bc.dynamics;
+    let legged = bc.kind == BaseKind::Legged;
+    let sim = simulated.then(|| bc.sim.model(bc.kind));
+    let pick =
+        |given: Option<f64>, from_sim: Option<f64>, real: f64| given.or(from_sim).unwrap_or(real);
+    BaseDynamics {
+        delay: pick(
+            d.delay_s,
+            sim.map(|m| m.delay_s),
+            if legged { 0.1 } else { 0.03 },
+        ),
+        time_constant: pick(
+            d.time_constant_s,
+            sim.map(|m| m.time_constant_s),
+            if legged { 0.3 } else { 0.1 },
+        ),
+        speed_tolerance: d.speed_tolerance.unwrap_or(if legged { 0.1 } else { 0.05 }),
+        sway: pick(
+            d.gait_sway_m,
+            sim.map(|m| m.gait_sway_m),
+            if legged { 0.02 } else { 0.0 },
+        ),
+        gait_hz: pick(d.gait_hz, sim.map(|m| m.gait_hz), 3.0),
+        max_decel: match (d.max_decel, simulated) {
+            (Some(a), _) => Some(BaseVelocity::from_array(a)),
+            (None, true) => None,
+            (None, false) => Some(max_accel),
+        },
+        max_accel,
+        max_velocity,
+    }
+}
+
+fn build_base(unit: usize, unit_id: &str, bc: &BaseConfig, simulated: bool) -> Base {
     let mut max_velocity = BaseVelocity::from_array(bc.max_velocity);
     let mut max_accel = BaseVelocity::from_array(bc.max_accel);
     if !bc.kind.holonomic() {
         max_velocity.lateral = 0.0;
         max_accel.lateral = 0.0;
     }
+    let dynamics = base_dynamics(bc, simulated, max_velocity, max_accel);
     Base {
         unit,
         id: format!("{unit_id}.base"),
@@ -562,6 +644,7 @@ fn build_base(unit: usize, unit_id: &str, bc: &BaseConfig) -> Base {
             .base_from_body
             .to_iso()
             .unwrap_or_else(|_| Iso::identity()),
+        dynamics,
         arms: Vec::new(),
     }
 }

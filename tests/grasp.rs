@@ -34,12 +34,22 @@ async fn drive(
     seen
 }
 
-/// Stops, selects the mode, takes the state before motion, and arms (release, then press the
-/// deadman with the sticks centred).
+/// Stops, selects the mode, waits until the new mode is in force (bases still coasting from
+/// the last one are finished by it first), takes the state before motion, and arms (release,
+/// then press the deadman with the sticks centred).
 async fn enter(op: &mut Operator, obs: &mut Client, group: u64, targets: &[&str]) -> Value {
     op.set([0.0; 6], false);
     op.select(group, targets).await;
-    let before = obs.state().await;
+    let coasting = |s: &Value| {
+        s["safety"]["freeze"]
+            .as_array()
+            .is_some_and(|f| f.iter().any(|x| x["code"] == "coasting"))
+    };
+    let before = obs
+        .state_where(5.0, "the bases at rest", |s| {
+            s["mode"]["group"] == group && !coasting(s)
+        })
+        .await;
     op.arm_and_drive([0.0; 6]).await;
     before
 }

@@ -6,7 +6,7 @@
 //! Each measurement is one `Controller::step` from a warmed state (object held, formation
 //! captured) with the deadman held and a small command on every axis.
 
-use coop_teleop::config::ControlConfig;
+use coop_teleop::config::{ControlConfig, FilterConfig};
 use coop_teleop::control::ideal::{CircleSpec, circle_system};
 use coop_teleop::control::safety::{OperatorCommand, OperatorInput};
 use coop_teleop::control::{Controller, Event};
@@ -22,6 +22,7 @@ fn spec(units: Vec<(bool, usize, bool)>) -> CircleSpec {
         object_height: 0.8,
         jitter: vec![(0.0, 0.0, 0.0); k],
         reach_slack: 0.5,
+        lag: (0.0, 0.0),
         units,
     }
 }
@@ -59,7 +60,12 @@ fn bench(c: &mut Criterion) {
             if !exists {
                 continue;
             }
-            let mut ctl = Controller::new(Arc::clone(&system), ControlConfig::default());
+            // The exact plant localises exactly: no pose filter.
+            let mut ctl = Controller::new(Arc::clone(&system), ControlConfig::default())
+                .with_filter(FilterConfig {
+                    enabled: false,
+                    ..FilterConfig::default()
+                });
             let dt = 1.0 / 250.0;
             plant.time = 0.0;
             let select = vec![Event::Select {

@@ -1,5 +1,6 @@
 //! An exact kinematic plant: bases move exactly as commanded, arms reach their targets at once,
-//! localisation is perfect and instantaneous.
+//! localisation is perfect and instantaneous. Its systems declare ideal base dynamics (no
+//! delay, no lag, no speed error, no sway), and a controller driving it needs no pose filter.
 //!
 //! This is the world in which the core's geometric invariants hold *exactly*, so the property
 //! tests and the benchmarks drive the controller against it. The embedded simulator
@@ -20,16 +21,50 @@ use std::sync::Arc;
 pub struct IdealPlant {
     /// Each base's true pose.
     pub world_from_base: Vec<Iso>,
+    /// How the bases respond: `None`, exactly as commanded; else the lagged plant below.
+    pub lag: Option<LaggedBases>,
     /// Each arm's true EE in its mount frame.
     pub mount_from_ee: Vec<Iso>,
     /// Plant time, seconds.
     pub time: f64,
 }
 
+/// Bases that follow their commands through a transport delay and a first-order lag, faster
+/// or slower than commanded by a fixed fraction: the dynamics the controller's predictions
+/// must keep the targets in reach against.
+#[derive(Clone, Debug)]
+pub struct LaggedBases {
+    /// Command delay, seconds.
+    pub delay: f64,
+    /// Velocity lag, seconds.
+    pub time_constant: f64,
+    /// Per base: achieved speed over commanded speed.
+    pub speed_factor: Vec<f64>,
+    /// Per base: commands with the time they were sent.
+    sent: Vec<std::collections::VecDeque<(f64, crate::geometry::BaseVelocity)>>,
+    /// Per base: its velocity.
+    velocity: Vec<crate::geometry::BaseVelocity>,
+}
+
+impl LaggedBases {
+    /// Lagged bases, `m` of them.
+    pub fn new(delay: f64, time_constant: f64, speed_factor: Vec<f64>) -> Self {
+        let m = speed_factor.len();
+        LaggedBases {
+            delay,
+            time_constant,
+            speed_factor,
+            sent: vec![std::collections::VecDeque::new(); m],
+            velocity: vec![crate::geometry::BaseVelocity::ZERO; m],
+        }
+    }
+}
+
 impl IdealPlant {
     /// A plant at the given poses.
     pub fn new(world_from_base: Vec<Iso>, mount_from_ee: Vec<Iso>) -> Self {
         IdealPlant {
+            lag: None,
             world_from_base,
             mount_from_ee,
             time: 0.0,
@@ -76,8 +111,46 @@ impl IdealPlant {
 
     /// Applies the controller's output for `dt` seconds.
     pub fn apply(&mut self, output: &TickOutput, dt: f64) {
-        for (pose, cmd) in self.world_from_base.iter_mut().zip(&output.base_commands) {
-            *pose = move_base(pose, cmd.displacement(dt));
+        match self.lag.as_mut() {
+            None => {
+                for (pose, cmd) in self.world_from_base.iter_mut().zip(&output.base_commands) {
+                    *pose = move_base(pose, cmd.displacement(dt));
+                }
+            }
+            Some(lag) => {
+                // 1 ms steps: the command in force after the delay, then the lag.
+                let steps = (dt / 0.001).round().max(1.0) as usize;
+                let h = dt / steps as f64;
+                for (j, cmd) in output.base_commands.iter().enumerate() {
+                    lag.sent[j].push_back((self.time, *cmd));
+                }
+                for k in 0..steps {
+                    let t = self.time + (k + 1) as f64 * h;
+                    for j in 0..self.world_from_base.len() {
+                        let sent = &mut lag.sent[j];
+                        while sent.len() > 1 && sent[1].0 <= t - lag.delay + 1e-12 {
+                            sent.pop_front();
+                        }
+                        let c = sent
+                            .front()
+                            .filter(|(at, _)| *at <= t - lag.delay + 1e-12)
+                            .map_or(crate::geometry::BaseVelocity::ZERO, |(_, c)| *c);
+                        let a = if lag.time_constant > 0.0 {
+                            1.0 - (-h / lag.time_constant).exp()
+                        } else {
+                            1.0
+                        };
+                        let v = lag.velocity[j].to_array();
+                        let c = c.scaled(lag.speed_factor[j]).to_array();
+                        let next = crate::geometry::BaseVelocity::from_array(
+                            [0, 1, 2].map(|i| v[i] + a * (c[i] - v[i])),
+                        );
+                        lag.velocity[j] = next;
+                        self.world_from_base[j] =
+                            move_base(&self.world_from_base[j], next.displacement(h));
+                    }
+                }
+            }
         }
         for (ee, target) in self.mount_from_ee.iter_mut().zip(&output.arm_targets) {
             if let Some(t) = target {
@@ -104,6 +177,9 @@ pub struct CircleSpec {
     pub jitter: Vec<(f64, f64, f64)>,
     /// How much room each arm's reach leaves around its start, metres.
     pub reach_slack: f64,
+    /// The bases' command delay and velocity lag, seconds, as their configs declare them
+    /// (`(0, 0)`: ideal bases).
+    pub lag: (f64, f64),
 }
 
 const MOUNT_HEIGHT: f64 = 0.4;
@@ -135,8 +211,12 @@ pub fn circle_system(spec: &CircleSpec) -> (Arc<System>, IdealPlant) {
         if *has_base {
             let _ = writeln!(
                 text,
-                "[unit.base]\nkind = \"{}\"\nmax_velocity = [1.0, 1.0, 1.5]\nmax_accel = [3.0, 3.0, 6.0]",
-                kinds[*kind]
+                "[unit.base]\nkind = \"{}\"\nmax_velocity = [1.0, 1.0, 1.5]\nmax_accel = [3.0, 3.0, 6.0]\n\
+                 dynamics = {{ delay_s = {}, time_constant_s = {}, speed_tolerance = {}, gait_sway_m = 0 }}",
+                kinds[*kind],
+                spec.lag.0,
+                spec.lag.1,
+                if spec.lag == (0.0, 0.0) { 0.0 } else { 0.1 }
             );
             bases.push(world_from_unit);
         }

@@ -25,21 +25,34 @@ pub enum LimitKind {
     /// A base velocity was capped by the base's limits; margin as a fraction of the limit of
     /// the worst axis (−0.5: asked for 1.5 times the limit).
     BaseVelocity,
-    /// A base acceleration was capped; margin as a fraction of the limit of the worst axis.
+    /// A base acceleration was capped; margin as a fraction of the limit of the worst axis
+    /// (for a leader in a cooperative mode: the fraction of the request applied less one).
     BaseAccel,
-    /// A follower could not keep formation at the leader's requested speed; margin as a
-    /// fraction of the follower's limit of the worst axis.
+    /// A follower could not keep formation at the leader's requested speed; margin: the
+    /// fraction of the request applied less one (−0.3: 70 % of the request went through).
     FollowerSpeed,
+    /// A follower could not speed up as fast as the formation asked; margin as for
+    /// `follower_speed`.
+    FollowerAccel,
+    /// An arm lags its target (measured EE against target); margin in metres to the lag at
+    /// which the step stops (`arm_lag_stop_m`).
+    ArmLag,
+    /// A skid-steer follower is asked to move sideways, which it cannot: the formation
+    /// deforms and its arm absorbs it; margin: minus the sideways speed asked, m/s.
+    FollowerSideways,
 }
 
 impl LimitKind {
     /// The unit of the margin: "m", "m/s", "rad/s" or "fraction" (of the limit).
     pub fn unit(self) -> &'static str {
         match self {
-            LimitKind::Reach => "m",
-            LimitKind::Speed => "m/s",
+            LimitKind::Reach | LimitKind::ArmLag => "m",
+            LimitKind::Speed | LimitKind::FollowerSideways => "m/s",
             LimitKind::AngularSpeed => "rad/s",
-            LimitKind::BaseVelocity | LimitKind::BaseAccel | LimitKind::FollowerSpeed => "fraction",
+            LimitKind::BaseVelocity
+            | LimitKind::BaseAccel
+            | LimitKind::FollowerSpeed
+            | LimitKind::FollowerAccel => "fraction",
         }
     }
 }
@@ -85,24 +98,36 @@ pub fn limit_acceleration(
     max_accel: BaseVelocity,
     dt: f64,
 ) -> (BaseVelocity, Option<f64>) {
-    let (r, p, a) = (
-        request.to_array(),
-        previous.to_array(),
-        max_accel.to_array(),
-    );
+    let room = BaseVelocity::from_array(max_accel.to_array().map(|a| a * dt));
+    limit_speed_up(request, previous, room)
+}
+
+/// Limits how far `request` may speed up beyond `from`, per axis, to `room` (m/s, rad/s):
+/// [`limit_acceleration`] for a base that responds at once (`from` the last command, `room` one
+/// tick of acceleration), or for one that lags its command (`from` the velocity it will have
+/// when the command arrives, `room` its acceleration limit times its time constant, so that its
+/// response accelerates no faster than the limit). Slowing down is never limited. Returns the
+/// limited velocity and, if it had to limit, the margin of the worst axis as a fraction of the
+/// room (−1: asked for twice the room).
+pub fn limit_speed_up(
+    request: BaseVelocity,
+    from: BaseVelocity,
+    room: BaseVelocity,
+) -> (BaseVelocity, Option<f64>) {
+    let (r, p, a) = (request.to_array(), from.to_array(), room.to_array());
     let mut out = r;
     let mut margin: Option<f64> = None;
     for i in 0..3 {
         if r[i] * p[i] >= 0.0 && r[i].abs() <= p[i].abs() {
             continue; // decelerating: immediate
         }
-        let from = if r[i] * p[i] < 0.0 { 0.0 } else { p[i] };
-        let step = a[i] * dt;
-        let delta = r[i] - from;
+        let start = if r[i] * p[i] < 0.0 { 0.0 } else { p[i] };
+        let step = a[i].max(0.0);
+        let delta = r[i] - start;
         if delta.abs() > step {
-            out[i] = from + step.copysign(delta);
-            let m = if a[i] > 0.0 {
-                1.0 - delta.abs() / dt.max(1e-9) / a[i]
+            out[i] = start + step.copysign(delta);
+            let m = if step > 0.0 {
+                1.0 - delta.abs() / step
             } else {
                 -1.0
             };
@@ -115,18 +140,32 @@ pub fn limit_acceleration(
 }
 
 /// Largest `alpha` in `[0, hi]` such that `feasible(alpha)` holds, assuming `feasible(0)` holds
-/// and feasibility does not return once lost (bisection to about 1e-6 of `hi`).
+/// and feasibility does not return once lost (bisection to 1/1024 of `hi`).
 pub fn largest_feasible(hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
     if feasible(hi) {
         return hi;
     }
     let (mut lo, mut up) = (0.0, hi);
-    for _ in 0..20 {
+    for _ in 0..10 {
         let mid = 0.5 * (lo + up);
         if feasible(mid) {
             lo = mid;
         } else {
             up = mid;
+        }
+    }
+    lo
+}
+
+/// Bisection between a feasible `lo` and an infeasible `hi` (8 halvings): the largest value
+/// found feasible.
+pub fn bisect(mut lo: f64, mut hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
+    for _ in 0..8 {
+        let mid = 0.5 * (lo + hi);
+        if feasible(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
         }
     }
     lo
@@ -168,8 +207,10 @@ mod tests {
     #[test]
     fn bisection_finds_the_boundary() {
         let a = largest_feasible(1.0, |x| x <= 0.3);
-        assert!((a - 0.3).abs() < 1e-5 && a <= 0.3);
+        assert!((a - 0.3).abs() < 1e-3 && a <= 0.3);
         assert_eq!(largest_feasible(1.0, |_| true), 1.0);
         assert_eq!(largest_feasible(0.5, |x| x <= 0.7), 0.5);
+        let b = bisect(0.2, 0.9, |x| x <= 0.5);
+        assert!(b <= 0.5 && b > 0.5 - 0.7 / 256.0 - 1e-12, "{b}");
     }
 }

@@ -7,18 +7,24 @@
 //!
 //! Each tick:
 //! 1. discrete operator events (cycle, select, e-stop, reset) are applied in arrival order;
-//! 2. localisation is checked for freshness, calibrated (`world_from_body * body_from_base`) and
-//!    extrapolated to now with the base's last commanded velocity;
+//! 2. localisation is checked for freshness, calibrated (`world_from_body * body_from_base`),
+//!    filtered and predicted to now ([`filter`]: noise out, latency compensated with each
+//!    base's dynamics model, [`dynamics`]);
 //! 3. the safety gate (deadman, watchdog, e-stop, re-arm) decides whether motion is allowed,
 //!    and after a mode change the command counts as zero until the sticks are back at centre;
 //! 4. the current mode turns the command into motion: group 1 moves one arm target or one base;
 //!    groups 2-6 evolve the held object's pose and drive the leader (and followers), and every
 //!    grasping arm gets `mount_from_ee* = inverse(world_from_mount) * world_from_object *
 //!    object_from_ee` from its base's *measured* pose;
-//! 5. the whole cooperative step is scaled to the largest fraction that keeps every grasping
-//!    arm's target inside its reach (checked one tick and `reach_lookahead_s` ahead), every EE
-//!    within its speed, and every follower within its velocity limits.
+//! 5. the whole cooperative step is scaled to the largest fraction for which every base could
+//!    still stop with every grasping target inside its reach, every EE within its speed, and
+//!    every follower within its velocity and acceleration limits ([`step`]); followers track
+//!    their formation with a predictive closed-loop law ([`formation`]); the grasp strain
+//!    measured from EE feedback freezes cooperative motion beyond a threshold.
 
+mod cooperative;
+pub mod dynamics;
+pub mod filter;
 pub mod formation;
 pub mod ideal;
 pub mod limits;
@@ -26,17 +32,19 @@ pub mod object;
 #[cfg(test)]
 mod proptests;
 pub mod safety;
+pub mod step;
 
-use crate::config::ControlConfig;
+use crate::config::{ControlConfig, FilterConfig};
 use crate::geometry::{AxesFrame, BaseVelocity, Iso, Planar, Twist, apply_twist, move_base};
 use crate::modes::{Group, Mode, ModeError, ModeSelector, bits};
 use crate::system::{Part, System};
-use formation::{Follower, FollowerInput, carried_velocity, follower_command};
-use limits::{Limit, LimitKind, cap_velocity, largest_feasible, limit_acceleration};
-use nalgebra::Vector3;
-use object::{GraspError, HeldObject};
+use dynamics::CommandLog;
+use filter::PoseFilter;
+use formation::Follower;
+use limits::{Limit, LimitKind, cap_velocity, limit_acceleration};
+use nalgebra::{Rotation2, Vector2, Vector3};
+use object::HeldObject;
 use safety::{OperatorInput, Safety, SafetyStatus};
-use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// A pose with the time it was measured (controller time, seconds).
@@ -67,7 +75,7 @@ pub struct ArmFeedback {
 }
 
 /// A discrete operator request.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Event {
     /// Next mode group (paper's first button).
     CycleGroup,
@@ -140,6 +148,36 @@ pub enum Freeze {
     NoFeedback(usize),
     /// The grasp set's EEs do not define an object.
     DegenerateGrasp(usize, usize),
+    /// Base `b`'s pose filter has not settled yet: an object established now would keep the
+    /// noise of its first samples.
+    Settling(usize),
+    /// Base `b` is still moving from before this mode was entered: the mode's motion waits
+    /// until it has stopped (the object is held where it is in the world meanwhile).
+    Coasting(usize),
+    /// The grasp strain measured from EE feedback passed `[control.strain] freeze_m`: the
+    /// pair of arms whose distance changed most, and by how much (metres).
+    Strain(usize, usize, f64),
+}
+
+/// How strained the held object is, measured from EE feedback.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StrainLevel {
+    /// Below `[control.strain] warn_m`.
+    #[default]
+    Ok,
+    /// Above `warn_m`.
+    Warn,
+    /// Above `freeze_m` (or not yet back below `warn_m` since): cooperative motion is frozen.
+    Freeze,
+}
+
+/// A follower's formation error on one tick: where it is against where it should be.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FormationError {
+    /// Position error, metres.
+    pub position: f64,
+    /// Heading error, radians (signed, desired minus measured).
+    pub heading: f64,
 }
 
 /// The held object as reported each tick.
@@ -151,8 +189,11 @@ pub struct ObjectStatus {
     pub world_from_object: Iso,
     /// Diameter, metres.
     pub diameter: f64,
-    /// Largest change of a pairwise EE distance since establishment, metres.
+    /// Largest change of a pairwise EE distance since establishment, metres (measured from EE
+    /// feedback and the bases' poses).
     pub strain: f64,
+    /// How that compares with the guard's thresholds.
+    pub strain_level: StrainLevel,
     /// The grasp set (bit i = arm i).
     pub grasp: u64,
 }
@@ -185,10 +226,18 @@ pub struct TickOutput {
     pub step_scale: f64,
     /// The object (held, or a preview of what would be established).
     pub object: Option<ObjectStatus>,
-    /// Per base: the pose used this tick (calibrated, extrapolated), if fresh.
+    /// Per base: the pose used this tick (calibrated, filtered, predicted to now), if fresh.
     pub world_from_base: Vec<Option<Iso>>,
+    /// Per base: its estimated body velocity (from the pose filter; the dynamics model's when
+    /// the filter is off).
+    pub base_velocities: Vec<Option<BaseVelocity>>,
     /// Per base: desired pose of a follower in groups 5 and 6.
     pub formation_targets: Vec<Option<Planar>>,
+    /// Per base: a follower's formation error now.
+    pub formation_errors: Vec<Option<FormationError>>,
+    /// Per arm: in cooperative modes, the smallest reach margin its target would keep if every
+    /// base braked after this tick, less the prediction's uncertainty, metres.
+    pub stop_margins: Vec<Option<f64>>,
     /// Motion is being commanded (some base command or target changed because of the operator).
     pub moving: bool,
     /// The mode changed while the sticks were deflected: centre them to move in the new mode.
@@ -200,15 +249,30 @@ pub struct TickOutput {
 pub struct Controller {
     system: Arc<System>,
     config: ControlConfig,
+    filter: FilterConfig,
     modes: ModeSelector,
     safety: Safety,
     object: Option<HeldObject>,
     targets: Vec<Option<Iso>>,
     commands: Vec<BaseVelocity>,
+    /// Per base: the commands sent, for its dynamics model.
+    logs: Vec<CommandLog>,
+    /// Per base: the pose filter.
+    filters: Vec<PoseFilter>,
     /// Followers of the current base-set mode, captured at its entry.
     formation: Option<Vec<Follower>>,
     /// `leader_from_object` while a group 3/5 mode carries the object with its leader.
     carry: Option<Iso>,
+    /// The measured strain passed the freeze threshold and has not come back below the warning.
+    strain_frozen: bool,
+    /// The fraction of the cooperative request applied on the last tick that asked for motion.
+    last_alpha: f64,
+    /// The mode was entered while some base it involves was still moving: it waits until they
+    /// have all stopped.
+    coast_guard: bool,
+    /// A cooperative mode left while its bases were still coasting: it keeps holding the object
+    /// (carried or fixed, as it did) until they have stopped, then the new mode takes over.
+    previous: Option<Mode>,
     translation_axes: AxesFrame,
     rotation_axes: AxesFrame,
     last_time: Option<f64>,
@@ -225,15 +289,19 @@ pub const CENTRED: f64 = 0.05;
 
 /// Per-tick measurements derived from the feedback.
 struct Measured {
+    /// Per base: its pose filter has settled (always, with the filter off).
+    settled: Vec<bool>,
     base_link_ok: Vec<bool>,
     arm_link_ok: Vec<bool>,
     world_from_base: Vec<Option<Iso>>,
+    base_velocities: Vec<Option<BaseVelocity>>,
     world_from_mount: Vec<Option<Iso>>,
     mount_from_ee: Vec<Option<Iso>>,
 }
 
 impl Controller {
-    /// A controller for `system`, starting in group 1 on the first arm with the e-stop clear.
+    /// A controller for `system`, starting in group 1 on the first arm with the e-stop clear,
+    /// filtering localisation with the default pose filter.
     pub fn new(system: Arc<System>, config: ControlConfig) -> Self {
         let (n, m) = (system.n(), system.m());
         Controller {
@@ -242,17 +310,30 @@ impl Controller {
             object: None,
             targets: vec![None; n],
             commands: vec![BaseVelocity::ZERO; m],
+            logs: vec![CommandLog::default(); m],
+            filters: vec![PoseFilter::default(); m],
             formation: None,
             carry: None,
+            strain_frozen: false,
+            last_alpha: 1.0,
+            coast_guard: false,
+            previous: None,
             translation_axes: config.object_translation_axes,
             rotation_axes: config.object_rotation_axes,
             last_time: None,
             tick: 0,
             last_mode: ModeSelector::new(n, m).mode(),
             recentre: false,
+            filter: FilterConfig::default(),
             system,
             config,
         }
+    }
+
+    /// The same controller with the pose filter set up as `filter` says (`[localisation.filter]`).
+    pub fn with_filter(mut self, filter: FilterConfig) -> Self {
+        self.filter = filter;
+        self
     }
 
     /// The system this controller drives.
@@ -275,6 +356,16 @@ impl Controller {
         self.object.as_ref()
     }
 
+    /// Per base: the identified ratio of achieved to commanded speed (forward, lateral, yaw).
+    pub fn speed_gains(&self) -> Vec<[f64; 3]> {
+        self.logs.iter().map(|l| l.gain()).collect()
+    }
+
+    /// Per base: how many times its pose filter has (re)started.
+    pub fn filter_resets(&self) -> Vec<u64> {
+        self.filters.iter().map(|f| f.resets).collect()
+    }
+
     /// Current axes of group-4 object translation and rotation.
     pub fn object_axes(&self) -> (AxesFrame, AxesFrame) {
         (self.translation_axes, self.rotation_axes)
@@ -294,13 +385,23 @@ impl Controller {
         let event_results = input.events.iter().map(|e| self.apply_event(e)).collect();
         let mode = self.modes.mode();
         if mode != self.last_mode {
-            self.formation = None;
-            self.carry = None;
+            // Bases still coasting from a cooperative mode are finished off by that mode: the
+            // stop it predicted is the stop they make.
+            let left = self.last_mode;
+            if left.group.cooperative() && self.object.is_some() && self.any_base_moving(input.time)
+            {
+                self.previous.get_or_insert(left);
+            } else {
+                self.previous = None;
+                self.formation = None;
+                self.carry = None;
+            }
             self.last_mode = mode;
             self.recentre = true;
+            self.coast_guard = true;
         }
 
-        let measured = self.measure(input);
+        let measured = self.measure(input, dt);
         for (target, ee) in self.targets.iter_mut().zip(&measured.mount_from_ee) {
             if target.is_none() {
                 *target = *ee;
@@ -323,10 +424,11 @@ impl Controller {
             }
         }
 
+        let (n, m) = (self.system.n(), self.system.m());
         let mut out = TickOutput {
             tick: self.tick,
             time: input.time,
-            base_commands: vec![BaseVelocity::ZERO; self.system.m()],
+            base_commands: vec![BaseVelocity::ZERO; m],
             arm_targets: Vec::new(),
             event_results,
             mode,
@@ -337,19 +439,41 @@ impl Controller {
             step_scale: 1.0,
             object: None,
             world_from_base: measured.world_from_base.clone(),
-            formation_targets: vec![None; self.system.m()],
+            base_velocities: measured.base_velocities.clone(),
+            formation_targets: vec![None; m],
+            formation_errors: vec![None; m],
+            stop_margins: vec![None; n],
             moving: false,
             recentre: self.recentre,
         };
         if safety.estop {
             // Nothing moves: bases stop, every arm target stays where it is in its mount frame.
             self.carry = None;
+        } else if let Some(previous) = self.previous {
+            self.finish_previous(&measured, previous, input.time, dt, &mut out);
         } else if mode.group == Group::Individual {
-            self.individual(mode, safety.active, axes, dt, &mut out);
+            self.individual(&measured, mode, safety.active, axes, dt, &mut out);
         } else {
-            self.cooperative(&measured, mode, safety.active, axes, dt, &mut out);
+            let grasp = self.modes.grasp();
+            self.cooperative(
+                &measured,
+                mode,
+                grasp,
+                safety.active,
+                axes,
+                input.time,
+                dt,
+                &mut out,
+            );
         }
         self.commands.clone_from(&out.base_commands);
+        for (j, log) in self.logs.iter_mut().enumerate() {
+            log.record(
+                &self.system.bases[j].dynamics,
+                input.time,
+                out.base_commands[j],
+            );
+        }
         out.arm_targets.clone_from(&self.targets);
         out.object = self.object_status(&measured);
         out.limits.sort_by(|a, b| {
@@ -357,7 +481,69 @@ impl Controller {
                 .partial_cmp(&b.margin)
                 .unwrap_or(std::cmp::Ordering::Equal)
         });
+        out.limits
+            .dedup_by(|a, b| a.part == b.part && a.kind == b.kind);
         out
+    }
+
+    /// Whether any base still moves (its model velocity, now or when its last command arrives,
+    /// or that command itself is not zero).
+    fn any_base_moving(&self, now: f64) -> bool {
+        self.system.bases.iter().zip(&self.logs).any(|(b, log)| {
+            let d = &b.dynamics;
+            !log.last().is_zero()
+                || log
+                    .velocity_at(d, now)
+                    .to_array()
+                    .iter()
+                    .chain(log.velocity_at(d, now + d.delay).to_array().iter())
+                    .any(|v| v.abs() > 1e-3)
+        })
+    }
+
+    /// The previous cooperative mode holds the object while its bases come to rest (no motion
+    /// is commanded); then the new mode starts.
+    fn finish_previous(
+        &mut self,
+        m: &Measured,
+        previous: Mode,
+        now: f64,
+        dt: f64,
+        out: &mut TickOutput,
+    ) {
+        // The coasting is this mode's own: its guard against other modes' coasting is off.
+        let guard = std::mem::replace(&mut self.coast_guard, false);
+        let grasp = self.object.as_ref().map_or(self.modes.grasp(), |o| o.grasp);
+        self.cooperative(m, previous, grasp, false, [0.0; 6], now, dt, out);
+        self.coast_guard = guard;
+        out.base_commands = vec![BaseVelocity::ZERO; self.system.m()];
+        let moving: Vec<usize> = (0..self.system.m())
+            .filter(|j| {
+                let d = &self.system.bases[*j].dynamics;
+                self.logs[*j]
+                    .velocity_at(d, now)
+                    .to_array()
+                    .iter()
+                    .any(|v| v.abs() > 1e-3)
+                    || !self.logs[*j].last().is_zero()
+            })
+            .collect();
+        // A mode that cannot hold the object (no pose, no link, no feedback) has nothing to
+        // finish: the new mode starts at once.
+        let cannot_hold = out.freeze.iter().any(|f| {
+            matches!(
+                f,
+                Freeze::StaleLocalisation(_) | Freeze::LinkDown(_) | Freeze::NoFeedback(_)
+            )
+        });
+        out.freeze
+            .extend(moving.iter().copied().map(Freeze::Coasting));
+        out.freeze.dedup();
+        if moving.is_empty() || cannot_hold {
+            self.previous = None;
+            self.formation = None;
+            self.carry = None;
+        }
     }
 
     fn apply_event(&mut self, event: &Event) -> Result<(), EventError> {
@@ -388,31 +574,81 @@ impl Controller {
         Ok(())
     }
 
-    fn measure(&self, input: &TickInput) -> Measured {
-        let sys = &self.system;
-        let fresh = |s: &Stamped| {
-            let age = input.time - s.stamp;
-            (age <= self.config.localisation_timeout_s && age > -1.0).then_some(age.max(0.0))
-        };
-        let world_from_base: Vec<Option<Iso>> = sys
-            .bases
-            .iter()
-            .enumerate()
-            .map(|(j, base)| {
-                let fb = input.bases.get(j)?;
-                let s = fb.world_from_body?;
-                let age = fresh(&s)?;
-                if !crate::geometry::pose_is_finite(&s.pose) {
-                    return None;
+    /// Calibrates, filters and predicts every base's pose to now; takes in the EE feedback.
+    fn measure(&mut self, input: &TickInput, dt: f64) -> Measured {
+        let sys = Arc::clone(&self.system);
+        let now = input.time;
+        let timeout = self.config.localisation_timeout_s;
+        let mut world_from_base = Vec::with_capacity(sys.m());
+        let mut base_velocities = Vec::with_capacity(sys.m());
+        for (j, base) in sys.bases.iter().enumerate() {
+            let dynamics = &base.dynamics;
+            let log = &self.logs[j];
+            let model = |t: f64| log.model_velocity(dynamics, t);
+            let sample = input
+                .bases
+                .get(j)
+                .and_then(|fb| fb.world_from_body)
+                .filter(|s| s.stamp.is_finite() && crate::geometry::pose_is_finite(&s.pose));
+            let fresh = sample.filter(|s| {
+                let age = now - s.stamp;
+                age <= timeout && age > -1.0
+            });
+            let Some(s) = fresh else {
+                world_from_base.push(None);
+                base_velocities.push(None);
+                continue;
+            };
+            let calibrated = s.pose * base.base_from_body.inverse();
+            let stamp = s.stamp.min(now);
+            if self.filter.enabled {
+                let base_model = filter::BaseModel {
+                    gait_hz: if dynamics.sway > 0.0 {
+                        dynamics.gait_hz
+                    } else {
+                        0.0
+                    },
+                    sway_amplitude: dynamics.sway_at(model(now)),
+                    speed_tolerance: log.gain_uncertainty(dynamics.speed_tolerance),
+                };
+                self.filters[j].update(&self.filter, base_model, &calibrated, stamp, &model);
+                if let Some((velocity, stamp)) =
+                    self.filters[j].smooth_velocity(&self.filter, base_model, &model)
+                    && self.filters[j].settled(self.filter.settle_s)
+                {
+                    self.logs[j].learn(dynamics, stamp, velocity, dt);
                 }
-                let world_from_base = s.pose * base.base_from_body.inverse();
-                Some(if self.config.extrapolate_localisation && age > 0.0 {
-                    move_base(&world_from_base, self.commands[j].displacement(age))
+                let log = &self.logs[j];
+                let model = |t: f64| log.model_velocity(dynamics, t);
+                match self.filters[j].estimate(&self.filter, base_model, now, &model) {
+                    Some((pose, linear, yaw_rate)) => {
+                        let body = Rotation2::new(-crate::geometry::heading(&pose.rotation))
+                            * Vector2::new(linear.x, linear.y);
+                        world_from_base.push(Some(pose));
+                        base_velocities.push(Some(BaseVelocity {
+                            forward: body.x,
+                            lateral: body.y,
+                            yaw_rate,
+                        }));
+                    }
+                    None => {
+                        world_from_base.push(Some(calibrated));
+                        base_velocities.push(Some(model(now)));
+                    }
+                }
+            } else {
+                let age = now - stamp;
+                let pose = if self.config.extrapolate_localisation && age > 0.0 {
+                    // Dead-reckon over the latency with the model's velocity (midpoint rule).
+                    let v = model(stamp + 0.5 * age);
+                    move_base(&calibrated, v.displacement(age))
                 } else {
-                    world_from_base
-                })
-            })
-            .collect();
+                    calibrated
+                };
+                world_from_base.push(Some(pose));
+                base_velocities.push(Some(model(now)));
+            }
+        }
         let world_from_mount = sys
             .arms
             .iter()
@@ -426,7 +662,11 @@ impl Controller {
                     .map(|s| s.pose)
             })
             .collect();
+        let settled = (0..sys.m())
+            .map(|j| !self.filter.enabled || self.filters[j].settled(self.filter.settle_s))
+            .collect();
         Measured {
+            settled,
             base_link_ok: (0..sys.m())
                 .map(|j| input.bases.get(j).is_some_and(|b| b.link_ok))
                 .collect(),
@@ -434,19 +674,15 @@ impl Controller {
                 .map(|i| input.arms.get(i).is_some_and(|a| a.link_ok))
                 .collect(),
             world_from_base,
+            base_velocities,
             world_from_mount,
             mount_from_ee,
         }
     }
 
-    /// The operator's velocity request for base `j` (paper Eq. 3), capped and acceleration-limited.
-    fn base_request(
-        &self,
-        j: usize,
-        axes: [f64; 6],
-        dt: f64,
-        limits: &mut Vec<Limit>,
-    ) -> BaseVelocity {
+    /// The operator's velocity request for base `j` (paper Eq. 3), capped to its velocity
+    /// limits (uniformly: the direction and turning radius are kept).
+    fn base_request(&self, j: usize, axes: [f64; 6], limits: &mut Vec<Limit>) -> BaseVelocity {
         let base = &self.system.bases[j];
         let s = &self.config.speeds;
         let request = BaseVelocity {
@@ -458,17 +694,6 @@ impl Controller {
             },
             yaw_rate: axes[5] * s.base_angular,
         };
-        self.limit_base(j, request, dt, limits)
-    }
-
-    fn limit_base(
-        &self,
-        j: usize,
-        request: BaseVelocity,
-        dt: f64,
-        limits: &mut Vec<Limit>,
-    ) -> BaseVelocity {
-        let base = &self.system.bases[j];
         let (v, m) = cap_velocity(request, base.max_velocity);
         if let Some(margin) = m {
             limits.push(Limit {
@@ -477,6 +702,19 @@ impl Controller {
                 margin,
             });
         }
+        v
+    }
+
+    /// [`Self::base_request`], then acceleration-limited from the last command (group 1).
+    fn limited_request(
+        &self,
+        j: usize,
+        axes: [f64; 6],
+        dt: f64,
+        limits: &mut Vec<Limit>,
+    ) -> BaseVelocity {
+        let v = self.base_request(j, axes, limits);
+        let base = &self.system.bases[j];
         let (v, m) = limit_acceleration(v, self.commands[j], base.max_accel, dt);
         if let Some(margin) = m {
             limits.push(Limit {
@@ -502,65 +740,10 @@ impl Controller {
         }
     }
 
-    /// Group 1: one arm's target or one base's velocity; nothing else moves.
+    /// Group 1: one arm's target or one base's velocity; nothing else moves. While the object
+    /// is still held (no grasping part has moved), the grasping arms keep holding it where it
+    /// is in the world, also while their bases coast to a stop.
     fn individual(
-        &mut self,
-        mode: Mode,
-        active: bool,
-        axes: [f64; 6],
-        dt: f64,
-        out: &mut TickOutput,
-    ) {
-        let Some(part) = mode.parts().first().copied() else {
-            return;
-        };
-        match part {
-            Part::Arm(i) => {
-                if !active || axes.iter().all(|a| *a == 0.0) {
-                    return;
-                }
-                let Some(target) = self.targets[i] else {
-                    return;
-                };
-                let arm = &self.system.arms[i];
-                let s = &self.config.speeds;
-                let v = s.arm_linear.min(arm.max_speed);
-                let w = s.arm_angular.min(arm.max_angular_speed);
-                let twist = Twist {
-                    linear: Vector3::new(axes[0], axes[1], axes[2]) * v,
-                    angular: Vector3::new(axes[3], axes[4], axes[5]) * w,
-                };
-                let mut next = apply_twist(&target, &twist, dt, AxesFrame::World, AxesFrame::World);
-                let p = next.translation.vector;
-                let margin = arm.reach.margin(&p);
-                if margin < 0.0 {
-                    next.translation.vector = arm.reach.clamp(&p);
-                    out.limits.push(Limit {
-                        part,
-                        kind: LimitKind::Reach,
-                        margin,
-                    });
-                }
-                self.release_if_grasping(part);
-                out.moving = true;
-                self.targets[i] = Some(next);
-            }
-            Part::Base(j) => {
-                if !active {
-                    return;
-                }
-                let v = self.base_request(j, axes, dt, &mut out.limits);
-                if !v.is_zero() {
-                    self.release_if_grasping(part);
-                    out.moving = true;
-                }
-                out.base_commands[j] = v;
-            }
-        }
-    }
-
-    /// Groups 2-6: every grasping arm follows the object; the object and bases move per group.
-    fn cooperative(
         &mut self,
         m: &Measured,
         mode: Mode,
@@ -569,198 +752,65 @@ impl Controller {
         dt: f64,
         out: &mut TickOutput,
     ) {
-        let sys = Arc::clone(&self.system);
-        let grasp = self.modes.grasp();
-        let mut needed = mode.moving_bases();
-        for a in bits(grasp) {
-            if let Some(b) = sys.arms[a].base() {
-                needed |= 1 << b;
+        self.carry = None;
+        if let Some(part) = mode.parts().first().copied() {
+            match part {
+                Part::Arm(i) => self.move_arm(i, active, axes, dt, out),
+                Part::Base(j) => {
+                    if active {
+                        let v = self.limited_request(j, axes, dt, &mut out.limits);
+                        if !v.is_zero() {
+                            self.release_if_grasping(part);
+                            out.moving = true;
+                        }
+                        out.base_commands[j] = v;
+                    }
+                }
             }
         }
-        for b in bits(needed) {
-            if !m.base_link_ok[b] {
-                out.freeze.push(Freeze::LinkDown(Part::Base(b)));
-            } else if m.world_from_base[b].is_none() {
-                out.freeze.push(Freeze::StaleLocalisation(b));
-                out.tracking_ok = false;
-            }
+        if let Some(object) = self.object.clone() {
+            self.hold_object(m, &object, &object.world_from_object);
         }
-        for a in bits(grasp) {
-            if !m.arm_link_ok[a] {
-                out.freeze.push(Freeze::LinkDown(Part::Arm(a)));
-            } else if m.mount_from_ee[a].is_none() {
-                out.freeze.push(Freeze::NoFeedback(a));
-            }
-        }
-        if self.object.as_ref().is_some_and(|o| o.grasp != grasp) {
-            self.object = None;
-        }
-        if !out.freeze.is_empty() {
-            self.carry = None;
+    }
+
+    /// Group 1 on an arm: its target moves at the commanded twist in its mount frame.
+    fn move_arm(&mut self, i: usize, active: bool, axes: [f64; 6], dt: f64, out: &mut TickOutput) {
+        if !active || axes.iter().all(|a| *a == 0.0) {
             return;
         }
-        let world_from_ee =
-            |a: usize| -> Option<Iso> { Some(m.world_from_mount[a]? * m.mount_from_ee[a]?) };
-        if self.object.is_none() {
-            let ees: Vec<(usize, Iso)> = bits(grasp)
-                .filter_map(|a| Some((a, world_from_ee(a)?)))
-                .collect();
-            match HeldObject::establish(grasp, &ees) {
-                Ok(obj) => {
-                    // Grasping arms now follow the object: start from where they are.
-                    for (a, _) in &ees {
-                        self.targets[*a] = m.mount_from_ee[*a];
-                    }
-                    self.object = Some(obj);
-                }
-                Err(GraspError::Coincident(a, b)) => {
-                    out.freeze.push(Freeze::DegenerateGrasp(a, b));
-                    return;
-                }
-                Err(GraspError::TooFew) => return,
-            }
-        }
-        let Some(object) = self.object.clone() else {
+        let Some(target) = self.targets[i] else {
             return;
         };
-
-        // Formation for base sets, captured at mode entry.
-        let leader = mode.leader();
-        let base_set = matches!(
-            mode.group,
-            Group::BasesCarryObject | Group::BasesObjectFixed
-        );
-        if base_set
-            && self.formation.is_none()
-            && let Some(l) = leader
-        {
-            let wl = m.world_from_base[l].map(|p| Planar::from_pose(&p));
-            let followers = bits(mode.moving_bases())
-                .filter(|b| *b != l)
-                .filter_map(|b| {
-                    let wf = Planar::from_pose(&m.world_from_base[b]?);
-                    Some(Follower {
-                        base: b,
-                        leader_from_follower: wl?.inverse().compose(wf),
-                        integral: Default::default(),
-                    })
-                })
-                .collect();
-            self.formation = Some(followers);
-        }
-
-        // The requested step.
+        let arm = &self.system.arms[i];
         let s = &self.config.speeds;
-        let mut u_req = match leader {
-            Some(l) if active => self.base_request(l, axes, dt, &mut out.limits),
-            _ => BaseVelocity::ZERO,
+        let v = s.arm_linear.min(arm.max_speed);
+        let w = s.arm_angular.min(arm.max_angular_speed);
+        let twist = Twist {
+            linear: Vector3::new(axes[0], axes[1], axes[2]) * v,
+            angular: Vector3::new(axes[3], axes[4], axes[5]) * w,
         };
-        let mut xi_req = if mode.group == Group::Cooperative && active {
-            Twist {
-                linear: Vector3::new(axes[0], axes[1], axes[2]) * s.object_linear,
-                angular: Vector3::new(axes[3], axes[4], axes[5]) * s.object_angular,
-            }
-        } else {
-            Twist::zero()
-        };
-        let carrying = matches!(
-            mode.group,
-            Group::BaseCarriesObject | Group::BasesCarryObject
-        );
-        let leader_now = leader.and_then(|l| m.world_from_base[l]);
-        if carrying {
-            match (active, leader_now) {
-                (true, Some(wl)) => {
-                    if self.carry.is_none() {
-                        self.carry = Some(wl.inverse() * object.world_from_object);
-                    }
-                }
-                _ => self.carry = None,
-            }
+        let mut next = apply_twist(&target, &twist, dt, AxesFrame::World, AxesFrame::World);
+        let p = next.translation.vector;
+        let margin = arm.reach.margin(&p);
+        // The target slides along the boundary, as far inside it as cooperative modes keep
+        // every grasping target.
+        let floor = self.config.limits.reach_floor_m;
+        if margin < floor && margin < arm.reach.margin(&target.translation.vector) {
+            next.translation.vector = arm.reach.clamp_inside(&p, floor);
+            out.limits.push(Limit {
+                part: Part::Arm(i),
+                kind: LimitKind::Reach,
+                margin,
+            });
         }
-        let world_from_object = match (self.carry, leader_now) {
-            (Some(lo), Some(wl)) if carrying => wl * lo,
-            _ => object.world_from_object,
-        };
+        self.release_if_grasping(Part::Arm(i));
+        out.moving = true;
+        self.targets[i] = Some(next);
+    }
 
-        // Scale the whole step so every constraint holds.
-        let step = StepModel {
-            system: &sys,
-            object: &object,
-            world_from_object,
-            world_from_base: &m.world_from_base,
-            group: mode.group,
-            leader,
-            moving: mode.moving_bases(),
-            u: u_req,
-            xi: xi_req,
-            axes: (self.translation_axes, self.rotation_axes),
-        };
-        let moving_request = !u_req.is_zero() || !xi_req.is_zero();
-        let alpha = if moving_request {
-            let alpha =
-                step.largest_fraction(dt, self.config.reach_lookahead_s.max(dt), &mut out.limits);
-            out.step_scale = alpha;
-            alpha
-        } else {
-            1.0
-        };
-        u_req = u_req.scaled(alpha);
-        xi_req = xi_req.scaled(alpha);
-        out.moving = moving_request && alpha > 0.0;
-
-        // Evolve the object.
-        let world_from_object = if mode.group == Group::Cooperative {
-            apply_twist(
-                &world_from_object,
-                &xi_req,
-                dt,
-                self.translation_axes,
-                self.rotation_axes,
-            )
-        } else {
-            world_from_object
-        };
-        if let Some(o) = self.object.as_mut() {
-            o.world_from_object = world_from_object;
-        }
-
-        // Bases: leader, followers, everybody else still.
-        if let Some(l) = leader {
-            out.base_commands[l] = u_req;
-        }
-        if let Some(wl) = leader_now {
-            let wl = Planar::from_pose(&wl);
-            let mut formation = self.formation.take();
-            for f in formation.iter_mut().flatten() {
-                let desired = f.desired(wl);
-                out.formation_targets[f.base] = Some(desired);
-                let Some(measured) = m.world_from_base[f.base].map(|p| Planar::from_pose(&p))
-                else {
-                    continue;
-                };
-                // Followers move (and integrate) only while the operator commands motion: a
-                // zero command moves nothing, not even to close a residual formation error.
-                if !moving_request {
-                    continue;
-                }
-                let input = FollowerInput {
-                    desired,
-                    measured,
-                    feed_forward: carried_velocity(wl, u_req, desired.xy()),
-                    holonomic: sys.bases[f.base].kind.holonomic(),
-                    dt,
-                };
-                let cmd = follower_command(&self.config.follower, &input, &mut f.integral);
-                out.base_commands[f.base] = self.limit_base(f.base, cmd, dt, &mut out.limits);
-                if !out.base_commands[f.base].is_zero() {
-                    out.moving = true;
-                }
-            }
-            self.formation = formation;
-        }
-
-        // Every grasping arm: the one rule, from its base's measured pose.
+    /// The one rule (DESIGN §4): every grasping arm's target from its base's measured pose and
+    /// the object at `world_from_object`.
+    fn hold_object(&mut self, m: &Measured, object: &HeldObject, world_from_object: &Iso) {
         for (a, g) in &object.object_from_ee {
             if let Some(wm) = m.world_from_mount[*a] {
                 self.targets[*a] = Some(wm.inverse() * world_from_object * g);
@@ -776,13 +826,24 @@ impl Controller {
         let complete = ees.len() == grasp.count_ones() as usize;
         match &self.object {
             Some(o) => {
-                let positions: Vec<Vector3<f64>> =
-                    ees.iter().map(|(_, p)| p.translation.vector).collect();
+                let strain = if complete && o.grasp == grasp {
+                    cooperative::measured_strain(o, &ees).0
+                } else {
+                    0.0
+                };
+                let s = &self.config.strain;
                 Some(ObjectStatus {
                     held: true,
                     world_from_object: o.world_from_object,
                     diameter: o.diameter,
-                    strain: if complete { o.strain(&positions) } else { 0.0 },
+                    strain,
+                    strain_level: if self.strain_frozen {
+                        StrainLevel::Freeze
+                    } else if strain > s.warn_m {
+                        StrainLevel::Warn
+                    } else {
+                        StrainLevel::Ok
+                    },
                     grasp: o.grasp,
                 })
             }
@@ -793,6 +854,7 @@ impl Controller {
                     world_from_object: preview.world_from_object,
                     diameter: preview.diameter,
                     strain: 0.0,
+                    strain_level: StrainLevel::Ok,
                     grasp,
                 })
             }
@@ -801,180 +863,10 @@ impl Controller {
     }
 }
 
-/// The prediction used to scale a cooperative step: where every grasping arm's target would be
-/// if a fraction `alpha` of the requested step were applied for `h` seconds.
-struct StepModel<'a> {
-    system: &'a System,
-    object: &'a HeldObject,
-    world_from_object: Iso,
-    world_from_base: &'a [Option<Iso>],
-    group: Group,
-    leader: Option<usize>,
-    moving: u64,
-    u: BaseVelocity,
-    xi: Twist,
-    axes: (AxesFrame, AxesFrame),
-}
-
-impl StepModel<'_> {
-    /// Predicted `mount_from_ee` target of every grasping arm (arm order).
-    fn predict(&self, alpha: f64, h: f64, out: &mut Vec<(usize, Iso)>) {
-        out.clear();
-        let leader_now = self.leader.and_then(|l| self.world_from_base[l]);
-        let leader_next = leader_now.map(|wl| move_base(&wl, self.u.scaled(alpha).displacement(h)));
-        // The rigid motion the leader makes, applied to everything that moves with it.
-        let carried = match (leader_now, leader_next) {
-            (Some(now), Some(next)) => next * now.inverse(),
-            _ => Iso::identity(),
-        };
-        let world_from_object = match self.group {
-            Group::Cooperative => apply_twist(
-                &self.world_from_object,
-                &self.xi.scaled(alpha),
-                h,
-                self.axes.0,
-                self.axes.1,
-            ),
-            Group::BaseCarriesObject | Group::BasesCarryObject => carried * self.world_from_object,
-            _ => self.world_from_object,
-        };
-        for (a, g) in &self.object.object_from_ee {
-            // Bases that move with the leader are predicted to move rigidly with it.
-            let predicted = |b: usize| {
-                let wb = self.world_from_base[b]?;
-                Some(if self.moving & (1 << b) != 0 {
-                    carried * wb
-                } else {
-                    wb
-                })
-            };
-            let Some(world_from_mount) = self.system.arms[*a].world_from_mount(predicted) else {
-                continue;
-            };
-            out.push((*a, world_from_mount.inverse() * world_from_object * g));
-        }
-    }
-
-    /// Mask of the grasping arms whose target at fraction `alpha` falls below its floor margin
-    /// at any of the horizons.
-    fn reach_violations(
-        &self,
-        alpha: f64,
-        horizons: [f64; 2],
-        floor: &[f64],
-        buf: &mut Vec<(usize, Iso)>,
-    ) -> u64 {
-        let mut violating = 0u64;
-        for h in horizons {
-            self.predict(alpha, h, buf);
-            for ((a, p), f) in buf.iter().zip(floor) {
-                if self.system.arms[*a].reach.margin(&p.translation.vector) < *f {
-                    violating |= 1 << a;
-                }
-            }
-        }
-        violating
-    }
-
-    /// The largest fraction of the step that keeps every grasping target within reach (now and
-    /// `lookahead` ahead; a target already outside may not get worse), every EE within its speed
-    /// and every follower within its velocity limits. Pushes the limits that acted.
-    fn largest_fraction(&self, dt: f64, lookahead: f64, limits: &mut Vec<Limit>) -> f64 {
-        let sys = self.system;
-        let mut now = Vec::with_capacity(self.object.object_from_ee.len());
-        let mut next = Vec::with_capacity(now.capacity());
-        self.predict(0.0, dt, &mut now);
-        let margin_now: Vec<f64> = now
-            .iter()
-            .map(|(a, p)| sys.arms[*a].reach.margin(&p.translation.vector))
-            .collect();
-        for ((a, _), m0) in now.iter().zip(&margin_now) {
-            if *m0 < 0.0 {
-                limits.push(Limit {
-                    part: Part::Arm(*a),
-                    kind: LimitKind::Reach,
-                    margin: *m0,
-                });
-            }
-        }
-
-        // EE speed: the target's rate of change due to the command, per arm.
-        let mut hi: f64 = 1.0;
-        self.predict(1.0, dt, &mut next);
-        for ((a, p0), (_, p1)) in now.iter().zip(&next) {
-            let arm = &sys.arms[*a];
-            let (d, ang) = crate::geometry::pose_delta(p0, p1);
-            let (v, w) = (d / dt.max(1e-9), ang / dt.max(1e-9));
-            if v > arm.max_speed {
-                hi = hi.min(arm.max_speed / v);
-                limits.push(Limit {
-                    part: Part::Arm(*a),
-                    kind: LimitKind::Speed,
-                    margin: arm.max_speed - v,
-                });
-            }
-            if w > arm.max_angular_speed {
-                hi = hi.min(arm.max_angular_speed / w);
-                limits.push(Limit {
-                    part: Part::Arm(*a),
-                    kind: LimitKind::AngularSpeed,
-                    margin: arm.max_angular_speed - w,
-                });
-            }
-        }
-
-        // Followers must be able to keep up with the leader.
-        if let Some(wl) = self.leader.and_then(|l| self.world_from_base[l]) {
-            let wl = Planar::from_pose(&wl);
-            for b in bits(self.moving).filter(|b| Some(*b) != self.leader) {
-                let Some(wf) = self.world_from_base[b] else {
-                    continue;
-                };
-                let wf = Planar::from_pose(&wf);
-                let ff = carried_velocity(wl, self.u, wf.xy());
-                let body = nalgebra::Rotation2::new(-wf.yaw) * ff.linear;
-                let base = &sys.bases[b];
-                let mut req = vec![
-                    (body.x.abs(), base.max_velocity.forward),
-                    (ff.yaw_rate.abs(), base.max_velocity.yaw_rate),
-                ];
-                if base.kind.holonomic() {
-                    req.push((body.y.abs(), base.max_velocity.lateral));
-                }
-                for (r, max) in req {
-                    if r > max {
-                        hi = hi.min(max / r);
-                        limits.push(Limit {
-                            part: Part::Base(b),
-                            kind: LimitKind::FollowerSpeed,
-                            margin: if max > 0.0 { 1.0 - r / max } else { -1.0 },
-                        });
-                    }
-                }
-            }
-        }
-
-        // Reach, one tick and one look-ahead ahead.
-        let floor: Vec<f64> = margin_now.iter().map(|m| m.min(0.0) - 1e-12).collect();
-        let binding = self.reach_violations(hi, [dt, lookahead], &floor, &mut next);
-        let alpha = if binding == 0 {
-            hi
-        } else {
-            largest_feasible(hi, |a| {
-                self.reach_violations(a, [dt, lookahead], &floor, &mut next) == 0
-            })
-        };
-        if binding != 0 {
-            self.predict(alpha, lookahead, &mut next);
-            for (a, p) in next.iter().filter(|(a, _)| binding & (1 << a) != 0) {
-                let margin = sys.arms[*a].reach.margin(&p.translation.vector);
-                limits.push(Limit {
-                    part: Part::Arm(*a),
-                    kind: LimitKind::Reach,
-                    margin,
-                });
-            }
-        }
-        alpha
+/// A planar pose's position as a 2-vector (for the formation error).
+fn planar_gap(a: Planar, b: Planar) -> FormationError {
+    FormationError {
+        position: (a.xy() - b.xy()).norm(),
+        heading: crate::geometry::wrap_angle(a.yaw - b.yaw),
     }
 }

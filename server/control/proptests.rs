@@ -5,9 +5,9 @@ use super::ideal::{CircleSpec, IdealPlant, circle_system};
 use super::object::pairwise;
 use super::safety::{OperatorCommand, OperatorInput};
 use super::{Controller, Event, TickOutput};
-use crate::config::ControlConfig;
+use crate::config::{ControlConfig, FilterConfig};
 use crate::geometry::{Iso, Planar, distance, wrap_angle};
-use crate::modes::{Group, bits};
+use crate::modes::bits;
 use crate::system::System;
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -42,6 +42,7 @@ fn spec() -> impl Strategy<Value = CircleSpec> {
                     object_height,
                     jitter,
                     reach_slack,
+                    lag: (0.0, 0.0),
                 }
             },
         )
@@ -76,6 +77,27 @@ fn actions() -> impl Strategy<Value = Vec<Action>> {
     )
 }
 
+/// Actions that push: full-stick deflections held for a while, deadman mostly held, a mode
+/// change now and then.
+fn hard_actions() -> impl Strategy<Value = Vec<Action>> {
+    let axis = prop_oneof![2 => Just(0.0), 2 => Just(1.0), 2 => Just(-1.0), 1 => -1.0..1.0f64];
+    prop::collection::vec(
+        (
+            prop::option::of(0usize..64),
+            prop::array::uniform6(axis),
+            prop::bool::weighted(0.95),
+            50usize..300,
+        )
+            .prop_map(|(select, axes, deadman, ticks)| Action {
+                select,
+                axes,
+                deadman,
+                ticks,
+            }),
+        2..8,
+    )
+}
+
 fn config() -> ControlConfig {
     let mut c = ControlConfig::default();
     c.speeds.base_linear = 0.6;
@@ -96,7 +118,11 @@ struct Run {
 impl Run {
     fn new(spec: &CircleSpec) -> Self {
         let (system, plant) = circle_system(spec);
-        let ctl = Controller::new(Arc::clone(&system), config());
+        // Exact localisation: nothing to filter.
+        let ctl = Controller::new(Arc::clone(&system), config()).with_filter(FilterConfig {
+            enabled: false,
+            ..FilterConfig::default()
+        });
         let mut run = Run {
             system,
             plant,
@@ -185,21 +211,40 @@ proptest! {
                     prop_assert!(crate::geometry::pose_is_finite(t));
                 }
 
-                // Zero command or no deadman: zero motion. Bases get zero at once; targets hold
-                // once the previous tick's motion has been absorbed (two zero ticks in a row).
+                // No deadman: zero motion, at once. The deadman held with the sticks centred:
+                // only followers move, to close their formation error (and by no more than
+                // their feedback asks for it). Targets hold once the previous tick's motion has
+                // been absorbed (two still ticks in a row).
                 let zero = !action.deadman || axes.iter().all(|a| *a == 0.0);
+                if !action.deadman {
+                    prop_assert!(out.base_commands.iter().all(|c| c.is_zero()), "bases move without the deadman: {:?}", out.base_commands);
+                }
                 if zero {
-                    prop_assert!(out.base_commands.iter().all(|c| c.is_zero()), "bases move without command: {:?}", out.base_commands);
-                    if prev_zero && t > 0 {
-                        for (a, (now, before)) in out.arm_targets.iter().zip(&before_targets).enumerate() {
-                            if let (Some(now), Some(before)) = (now, before) {
-                                prop_assert!(distance(now, before) < 1e-9 && now.rotation.angle_to(&before.rotation) < 1e-9,
-                                    "arm {a} moved without command");
+                    let f = &run.ctl.config.follower;
+                    for (b, c) in out.base_commands.iter().enumerate() {
+                        match out.formation_errors[b] {
+                            Some(e) => {
+                                let v = c.forward.hypot(c.lateral);
+                                prop_assert!(v <= f.kp * e.position * 1.5 + f.integral_limit + 1e-9,
+                                    "follower {b} moves {v} m/s for a {} m error", e.position);
+                                prop_assert!(c.yaw_rate.abs() <= f.kp_yaw * e.heading.abs() * 1.5 + f.integral_limit + 1e-9
+                                    + (f.unicycle_ky * e.position.abs() + f.unicycle_ktheta) * v,
+                                    "follower {b} turns {} rad/s", c.yaw_rate);
                             }
+                            None => prop_assert!(c.is_zero(), "base {b} moves without command: {c:?}"),
                         }
                     }
                 }
-                prev_zero = zero;
+                let still = zero && out.base_commands.iter().all(|c| c.is_zero());
+                if still && prev_zero && t > 0 {
+                    for (a, (now, before)) in out.arm_targets.iter().zip(&before_targets).enumerate() {
+                        if let (Some(now), Some(before)) = (now, before) {
+                            prop_assert!(distance(now, before) < 1e-9 && now.rotation.angle_to(&before.rotation) < 1e-9,
+                                "arm {a} moved without command");
+                        }
+                    }
+                }
+                prev_zero = still;
 
                 // Rigidity: pairwise distances of grasping targets never change while held.
                 match (out.mode.group.cooperative(), run.ctl.object()) {
@@ -218,16 +263,12 @@ proptest! {
                     _ => {}
                 }
 
-                // No target ever leaves its reach (the start is feasible; skid-steer followers
-                // cannot follow a lateral motion and are excluded).
-                let skid_follower = matches!(out.mode.group, Group::BasesCarryObject | Group::BasesObjectFixed)
-                    && bits(out.mode.moving_bases()).any(|b| Some(b) != out.mode.leader() && !run.system.bases[b].kind.holonomic());
-                if !skid_follower {
-                    for (a, t) in out.arm_targets.iter().enumerate() {
-                        if let Some(t) = t {
-                            let m = run.system.arms[a].reach.margin(&t.translation.vector);
-                            prop_assert!(m >= -1e-9, "arm {a} target outside reach by {m}");
-                        }
+                // No target ever leaves its reach (the start is feasible), skid-steer followers
+                // included: what they cannot follow, their arms absorb, within reach.
+                for (a, t) in out.arm_targets.iter().enumerate() {
+                    if let Some(t) = t {
+                        let m = run.system.arms[a].reach.margin(&t.translation.vector);
+                        prop_assert!(m >= -1e-9, "arm {a} target outside reach by {m}");
                     }
                 }
             }
@@ -311,6 +352,51 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Bases that lag and delay their commands and run up to 10 % fast or slow (as their
+    /// configs declare): no grasping target ever leaves its reach, in any mode, whatever the
+    /// operator does.
+    #[test]
+    fn no_target_leaves_its_reach_under_base_lag_and_delay(
+        spec in spec(),
+        slack in 0.03..0.15f64,
+        delay in 0.0..0.12f64,
+        time_constant in 0.02..0.35f64,
+        speed in prop::collection::vec(0.9..1.1f64, 5),
+        actions in hard_actions(),
+    ) {
+        let mut spec = spec;
+        spec.lag = (delay, time_constant);
+        spec.reach_slack = slack;
+        let mut run = Run::new(&spec);
+        let m = run.system.m();
+        run.plant.lag = Some(super::ideal::LaggedBases::new(delay, time_constant, speed[..m].to_vec()));
+        for action in &actions {
+            let mut events = Vec::new();
+            if let Some(i) = action.select {
+                events.push(select_event(&run.system, i));
+            }
+            for t in 0..action.ticks {
+                let switching = t == 0 && !events.is_empty();
+                let ev = if t == 0 { std::mem::take(&mut events) } else { Vec::new() };
+                let axes = if switching { [0.0; 6] } else { action.axes };
+                let out = run.tick(axes, action.deadman, ev);
+                if !out.mode.group.cooperative() {
+                    continue;
+                }
+                for (a, target) in out.arm_targets.iter().enumerate() {
+                    if let Some(target) = target {
+                        let margin = run.system.arms[a].reach.margin(&target.translation.vector);
+                        prop_assert!(margin >= -1e-9, "arm {a} target outside reach by {margin} (group {:?})", out.mode.group);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Two units facing each other across a 0.4 m object, each given as (has base, base kind, has arm).
 fn pair(units: [(bool, usize, bool); 2]) -> CircleSpec {
     CircleSpec {
@@ -320,6 +406,7 @@ fn pair(units: [(bool, usize, bool); 2]) -> CircleSpec {
         object_height: 0.8,
         jitter: vec![(0.0, 0.0, 0.0); 2],
         reach_slack: 0.3,
+        lag: (0.0, 0.0),
     }
 }
 
@@ -442,7 +529,9 @@ fn stale_localisation_freezes_cooperative_motion_but_not_group_one() {
     let out = stale_input(&mut run, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], vec![]);
     assert!(
         out.tracking_ok && out.base_commands[0].forward > 0.0,
-        "group 1 works without localisation"
+        "group 1 works without localisation: {:?} {:?}",
+        out.freeze,
+        out.base_commands
     );
 }
 
@@ -503,7 +592,8 @@ fn reach_limit_scales_the_whole_step_and_names_the_arm() {
         "{:?}",
         out.limits
     );
-    // Keep pushing: the object slows down and settles at the boundary, nothing leaves reach.
+    // Keep pushing: the object slows down and settles `reach_floor_m` from the boundary,
+    // nothing leaves reach.
     let mut z = Vec::new();
     let mut last = out;
     for _ in 0..3000 {
@@ -534,9 +624,10 @@ fn reach_limit_scales_the_whole_step_and_names_the_arm() {
         .iter()
         .find(|l| l.kind == super::limits::LimitKind::Reach)
         .expect("still limited");
+    let floor = run.ctl.config.limits.reach_floor_m;
     assert!(
-        reach.margin >= -1e-9 && reach.margin < 1e-3,
-        "at the boundary: {reach:?}"
+        reach.margin >= floor - 1e-6 && reach.margin < floor + 1e-3,
+        "at the floor margin from the boundary: {reach:?}"
     );
     assert!(
         last.step_scale < 0.01,

@@ -75,6 +75,5 @@ pub fn build(
         arms,
         poses,
         steppers,
-        sim,
     })
 }

@@ -8,29 +8,15 @@
 
 use super::desk::{Desk, Request};
 use super::snapshot::{LoopStats, MotionInfo, Snapshot};
-use crate::backend::{Clock, Link, Manipulator, MobileBase, PoseSource, Steppable};
-use crate::control::{ArmFeedback, BaseFeedback, Controller, Stamped, TickInput};
+use crate::backend::Clock;
+pub use crate::backend::{Backends, TickRecord};
+use crate::control::{Controller, Stamped};
 use crate::geometry::{BaseVelocity, Iso};
-use crate::sim::SharedWorld;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
-
-/// The robot and localisation back ends the loop drives.
-pub struct Backends {
-    /// One per base, in system order.
-    pub bases: Vec<Box<dyn MobileBase>>,
-    /// One per arm, in system order.
-    pub arms: Vec<Box<dyn Manipulator>>,
-    /// Base localisation.
-    pub poses: Box<dyn PoseSource>,
-    /// Things with dynamics to advance each tick.
-    pub steppers: Vec<Box<dyn Steppable>>,
-    /// The simulated world, when any part is simulated (for the object's ground truth).
-    pub sim: Option<SharedWorld>,
-}
 
 /// A running loop.
 pub struct LoopHandle {
@@ -153,8 +139,7 @@ fn ticks(
     snapshots: &watch::Sender<Arc<Snapshot>>,
     stop: &AtomicBool,
 ) {
-    let system = Arc::clone(controller.system());
-    let (n, m) = (system.n(), system.m());
+    let m = controller.system().m();
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let mut next = Instant::now();
     let mut stats = LoopStats {
@@ -186,51 +171,18 @@ fn ticks(
             }
             // Otherwise the reply is dropped: the session reports it as read-only.
         }
-        for s in &mut backends.steppers {
-            s.advance(now);
-        }
-        backends.poses.poses(now, &mut poses);
-        let base_links: Vec<Link> = backends.bases.iter().map(|b| b.link(now)).collect();
-        let arm_links: Vec<Link> = backends.arms.iter().map(|a| a.link(now)).collect();
-        let mount_from_ee: Vec<Option<Stamped>> =
-            backends.arms.iter().map(|a| a.ee_pose()).collect();
         let (operator, info) = desk.operator_input();
-        let input = TickInput {
-            time: now,
-            operator,
-            events,
-            bases: (0..m)
-                .map(|j| BaseFeedback {
-                    world_from_body: poses[j],
-                    link_ok: base_links[j].up,
-                })
-                .collect(),
-            arms: (0..n)
-                .map(|i| ArmFeedback {
-                    mount_from_ee: mount_from_ee[i],
-                    link_ok: arm_links[i].up,
-                })
-                .collect(),
-        };
-        let out = controller.step(&input);
+        let TickRecord {
+            output: out,
+            mount_from_ee,
+            base_links,
+            arm_links,
+            truth,
+        } = backends.tick(&mut controller, now, operator, events, &mut poses);
         if stop_now {
             // The e-stop's own result (always Ok) has no one waiting on the queue.
             stops_applied = stops;
         }
-
-        for (b, v) in backends.bases.iter_mut().zip(&out.base_commands) {
-            b.set_velocity(now, *v);
-        }
-        for (a, t) in backends.arms.iter_mut().zip(&out.arm_targets) {
-            if let Some(t) = t {
-                a.set_target(now, t);
-            }
-        }
-        let truth = backends.sim.as_ref().and_then(|w| {
-            let mut w = w.lock();
-            w.set_grasp(out.object.as_ref().filter(|o| o.held).map(|o| o.grasp));
-            w.object().cloned()
-        });
         let queued_results = &out.event_results[usize::from(stop_now)..];
         for (reply, result) in replies.into_iter().zip(queued_results.iter()) {
             let _ = reply.send(result.clone());

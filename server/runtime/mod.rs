@@ -100,7 +100,8 @@ impl Console {
         let clock = Clock::start();
         let handle = tokio::runtime::Handle::current();
         let backends = backends::build(&config, &system, &handle, clock)?;
-        let controller = Controller::new(Arc::clone(&system), config.control.clone());
+        let controller = Controller::new(Arc::clone(&system), config.control.clone())
+            .with_filter(config.localisation.filter.clone());
         let (desk, requests) = Desk::new(token.clone());
         let desk = Arc::new(desk);
         let initial = initial_snapshot(&system, &config);

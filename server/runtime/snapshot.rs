@@ -7,7 +7,7 @@
 use super::desk::OperatorInfo;
 use crate::backend::{Link, Odometry};
 use crate::control::limits::LimitKind;
-use crate::control::{Freeze, TickOutput};
+use crate::control::{Freeze, StrainLevel, TickOutput};
 use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
 use crate::modes::{bits, describe};
 use crate::sim::ObjectTruth;
@@ -128,10 +128,20 @@ struct BaseJson<'a> {
     tracked: bool,
     /// Commanded body velocity [forward, lateral, yaw rate].
     cmd: [f64; 3],
-    /// Reported body velocity, if any.
+    /// Reported body velocity (odometry), if any.
     velocity: Option<[f64; 3]>,
+    /// Estimated body velocity [forward, lateral, yaw rate] (pose filter), while localised.
+    velocity_estimate: Option<[f64; 3]>,
     formation_target: Option<PoseJson>,
+    /// A follower's formation error now: position (m) and heading (rad).
+    formation_error: Option<FormationErrorJson>,
     link: &'a Link,
+}
+
+#[derive(Serialize)]
+struct FormationErrorJson {
+    position: f64,
+    heading: f64,
 }
 
 #[derive(Serialize)]
@@ -140,6 +150,9 @@ struct ArmJson<'a> {
     target: Option<PoseJson>,
     /// Distance of the target to the reach boundary, metres (negative: outside).
     reach_margin: Option<f64>,
+    /// In cooperative modes: the smallest margin the target would keep if every base braked
+    /// now, less the prediction's uncertainty, metres.
+    stop_margin: Option<f64>,
     link: &'a Link,
 }
 
@@ -152,6 +165,12 @@ struct ObjectJson {
     grasp_strain: f64,
     /// Where the strain comes from: "simulator" (ground truth) or "measured" (EE feedback).
     strain_source: &'static str,
+    /// The strain measured from EE feedback (what the guard acts on), metres.
+    strain_measured: f64,
+    /// The simulator's ground-truth strain, metres, when the grasp is simulated.
+    strain_simulated: Option<f64>,
+    /// The guard's verdict on the measured strain: "ok", "warn" or "freeze".
+    strain_level: &'static str,
     grasp: Vec<String>,
 }
 
@@ -222,6 +241,33 @@ fn freeze_json(system: &System, f: &Freeze) -> FreezeJson {
                 system.arms[a].id
             ),
         },
+        Freeze::Settling(b) => FreezeJson {
+            code: "localisation_settling",
+            parts: vec![system.bases[b].id.clone()],
+            message: format!(
+                "the pose filter of {} is settling: the object is established in a moment",
+                system.bases[b].id
+            ),
+        },
+        Freeze::Coasting(b) => FreezeJson {
+            code: "coasting",
+            parts: vec![system.bases[b].id.clone()],
+            message: format!(
+                "{} is still moving from the last mode: this mode starts once it has stopped",
+                system.bases[b].id
+            ),
+        },
+        Freeze::Strain(a, b, strain) => FreezeJson {
+            code: "strain",
+            parts: vec![system.arms[a].id.clone(), system.arms[b].id.clone()],
+            message: format!(
+                "the grasp is strained: the distance between {} and {} changed by {:.1} mm \
+                 (measured): cooperative motion is frozen until it is back below the warning level",
+                system.arms[a].id,
+                system.arms[b].id,
+                strain * 1e3
+            ),
+        },
         Freeze::DegenerateGrasp(a, b) => FreezeJson {
             code: "degenerate_grasp",
             parts: vec![system.arms[a].id.clone(), system.arms[b].id.clone()],
@@ -268,6 +314,11 @@ impl Snapshot {
                     tracked: out.world_from_base[j].is_some(),
                     cmd: out.base_commands[j].to_array(),
                     velocity: self.odometry[j].map(|o| o.velocity.to_array()),
+                    velocity_estimate: out.base_velocities[j].map(|v| v.to_array()),
+                    formation_error: out.formation_errors[j].map(|e| FormationErrorJson {
+                        position: e.position,
+                        heading: e.heading,
+                    }),
                     formation_target: out.formation_targets[j].map(|p| {
                         let z = self.world_from_base[j].map_or(0.0, |w| w.translation.z);
                         pose(&p.to_pose(z))
@@ -282,6 +333,7 @@ impl Snapshot {
                         target: wm.zip(target).map(|(m, t)| pose(&(m * t))),
                         reach_margin: target
                             .map(|t| system.arms[i].reach.margin(&t.translation.vector)),
+                        stop_margin: out.stop_margins[i],
                         link: &self.arm_links[i],
                     }
                 }),
@@ -299,6 +351,13 @@ impl Snapshot {
                     "simulator"
                 } else {
                     "measured"
+                },
+                strain_measured: o.strain,
+                strain_simulated: truth.map(|t| t.strain),
+                strain_level: match o.strain_level {
+                    StrainLevel::Ok => "ok",
+                    StrainLevel::Warn => "warn",
+                    StrainLevel::Freeze => "freeze",
                 },
                 grasp: arms_of(o.grasp),
             }

@@ -14,6 +14,8 @@ pub struct SimArmState {
     /// Target rate estimated from the last two targets (linear m/s, angular rad/s).
     target_rate: (Vector3<f64>, Vector3<f64>),
     time_constant: f64,
+    /// Fraction of the arm's speed limits it can use (1; less when held back, a fault).
+    pub speed_fraction: f64,
 }
 
 impl SimArmState {
@@ -38,6 +40,7 @@ impl SimArmState {
             target: None,
             target_rate: (Vector3::zeros(), Vector3::zeros()),
             time_constant: sim.time_constant_s,
+            speed_fraction: 1.0,
         }
     }
 
@@ -77,14 +80,16 @@ impl SimArmState {
         let p = self.mount_from_ee.translation.vector;
         let mut v = ff_lin + (target.translation.vector - p) * k;
         let vn = v.norm();
-        if vn > arm.max_speed {
-            v *= arm.max_speed / vn;
+        let max_speed = arm.max_speed * self.speed_fraction;
+        if vn > max_speed {
+            v *= max_speed / vn;
         }
         let err = (target.rotation * self.mount_from_ee.rotation.inverse()).scaled_axis();
         let mut w = ff_ang + err * k;
         let wn = w.norm();
-        if wn > arm.max_angular_speed {
-            w *= arm.max_angular_speed / wn;
+        let max_angular_speed = arm.max_angular_speed * self.speed_fraction;
+        if wn > max_angular_speed {
+            w *= max_angular_speed / wn;
         }
         // Do not overshoot the target in one step.
         let step = v * dt;

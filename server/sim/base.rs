@@ -35,18 +35,17 @@ impl SimBaseState {
         let default = SimBaseConfig::default();
         let sim = sim.unwrap_or(&default);
         let world_from_base = sim.initial.to_iso().unwrap_or_else(|_| Iso::identity());
+        let model = sim.model(base.kind);
         SimBaseState {
             world_from_base,
             velocity: BaseVelocity::ZERO,
             holonomic: base.kind.holonomic(),
-            time_constant: sim
-                .time_constant_s
-                .unwrap_or(if legged { 0.25 } else { 0.05 }),
-            delay: sim.delay_s.unwrap_or(if legged { 0.06 } else { 0.0 }),
-            speed_error: sim.speed_error.unwrap_or(if legged { 0.06 } else { 0.0 }),
+            time_constant: model.time_constant_s,
+            delay: model.delay_s,
+            speed_error: model.speed_error,
             legged,
-            gait_hz: sim.gait_hz.unwrap_or(2.5),
-            gait_sway: sim.gait_sway_m.unwrap_or(0.02),
+            gait_hz: model.gait_hz,
+            gait_sway: model.gait_sway_m,
             gait_phase: rng.random_range(0.0..2.0 * PI),
             max_speed: base
                 .max_velocity

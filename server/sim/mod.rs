@@ -26,7 +26,7 @@ mod mocap;
 pub use arm::SimArmState;
 pub use base::SimBaseState;
 
-use crate::backend::{Link, Manipulator, MobileBase, PoseSource, Steppable};
+use crate::backend::{Backends, Link, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::{Config, LocalisationSource};
 use crate::control::Stamped;
 use crate::control::object::{object_frame, pairwise};
@@ -42,18 +42,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 /// Internal integration step, seconds.
 pub const SIM_STEP: f64 = 0.001;
 
-/// The simulator's ground truth of the held object.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ObjectTruth {
-    /// The arms holding it.
-    pub grasp: u64,
-    /// True object frame (from the true EEs).
-    pub world_from_object: Iso,
-    /// Largest change of a pairwise true EE distance since the grasp began, metres.
-    pub strain: f64,
-    /// Largest strain seen since the grasp began, metres.
-    pub max_strain: f64,
-}
+pub use crate::backend::ObjectTruth;
 
 /// Every simulated base and arm, the mocap system and the object truth.
 #[derive(Debug)]
@@ -174,6 +163,19 @@ impl SimWorld {
         self.object.as_ref()
     }
 
+    /// True EE pose of arm `i` in its mount frame.
+    pub fn mount_from_ee(&self, i: usize) -> Option<Iso> {
+        self.arms.get(i).map(|a| a.mount_from_ee)
+    }
+
+    /// Holds arm `i` back: from now on it moves at most `fraction` of its speed limits (a
+    /// fault to check the strain guard with; 1 restores it).
+    pub fn hold_back_arm(&mut self, i: usize, fraction: f64) {
+        if let Some(a) = self.arms.get_mut(i) {
+            a.speed_fraction = fraction.clamp(0.0, 1.0);
+        }
+    }
+
     fn ee_positions(&self, grasp: u64) -> Vec<Vector3<f64>> {
         // Every arm of the system is simulated, so every pose is known.
         bits(grasp)
@@ -255,6 +257,25 @@ impl SharedWorld {
     pub fn stepper(&self) -> SimStepper {
         SimStepper {
             world: self.clone(),
+        }
+    }
+
+    /// Every part of the world as the back ends the control loop drives: each base, each arm,
+    /// the simulated motion capture and the stepper (a system whose units are all simulated).
+    pub fn backends(&self) -> Backends {
+        let (n, m) = {
+            let w = self.lock();
+            (w.system.n(), w.system.m())
+        };
+        Backends {
+            bases: (0..m)
+                .map(|j| Box::new(self.base(j)) as Box<dyn MobileBase>)
+                .collect(),
+            arms: (0..n)
+                .map(|i| Box::new(self.arm(i)) as Box<dyn Manipulator>)
+                .collect(),
+            poses: Box::new(self.mocap()),
+            steppers: vec![Box::new(self.stepper())],
         }
     }
 }
@@ -342,6 +363,14 @@ pub struct SimStepper {
 impl Steppable for SimStepper {
     fn advance(&mut self, now: f64) {
         self.world.lock().advance(now);
+    }
+
+    fn after_tick(&mut self, grasp: Option<u64>) {
+        self.world.lock().set_grasp(grasp);
+    }
+
+    fn object_truth(&self) -> Option<ObjectTruth> {
+        self.world.lock().object().cloned()
     }
 }
 
