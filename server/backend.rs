@@ -176,19 +176,17 @@ pub struct TickRecord {
 }
 
 impl Backends {
-    /// One control tick at `now`: advances whatever has dynamics, reads localisation and
-    /// feedback, runs the controller, sends every command, and tells the back ends what was
-    /// decided. `poses` is scratch space (one slot per base). The same code path serves the
-    /// real-time loop and `coop-teleop bench`.
-    pub fn tick(
+    /// The first half of a tick: advances whatever has dynamics to `now` and reads
+    /// localisation, links and feedback into the controller's input.
+    pub fn read(
         &mut self,
-        controller: &mut Controller,
+        system: &crate::system::System,
         now: f64,
         operator: OperatorInput,
         events: Vec<Event>,
         poses: &mut Vec<Option<Stamped>>,
-    ) -> TickRecord {
-        let (n, m) = (controller.system().n(), controller.system().m());
+    ) -> (TickInput, Vec<Link>, Vec<Link>) {
+        let (n, m) = (system.n(), system.m());
         poses.resize(m, None);
         for s in &mut self.steppers {
             s.advance(now);
@@ -196,7 +194,6 @@ impl Backends {
         self.poses.poses(now, poses);
         let base_links: Vec<Link> = self.bases.iter().map(|b| b.link(now)).collect();
         let arm_links: Vec<Link> = self.arms.iter().map(|a| a.link(now)).collect();
-        let mount_from_ee: Vec<Option<Stamped>> = self.arms.iter().map(|a| a.ee_pose()).collect();
         let input = TickInput {
             time: now,
             operator,
@@ -209,11 +206,29 @@ impl Backends {
                 .collect(),
             arms: (0..n)
                 .map(|i| ArmFeedback {
-                    mount_from_ee: mount_from_ee[i],
+                    mount_from_ee: self.arms[i].ee_pose(),
                     link_ok: arm_links[i].up,
                 })
                 .collect(),
         };
+        (input, base_links, arm_links)
+    }
+
+    /// One control tick at `now`: advances whatever has dynamics, reads localisation and
+    /// feedback, runs the controller, sends every command, and tells the back ends what was
+    /// decided. `poses` is scratch space (one slot per base). The same code path serves the
+    /// real-time loop and `coop-teleop bench`.
+    pub fn tick(
+        &mut self,
+        controller: &mut Controller,
+        now: f64,
+        operator: OperatorInput,
+        events: Vec<Event>,
+        poses: &mut Vec<Option<Stamped>>,
+    ) -> TickRecord {
+        let (input, base_links, arm_links) =
+            self.read(controller.system(), now, operator, events, poses);
+        let mount_from_ee = input.arms.iter().map(|a| a.mount_from_ee).collect();
         let output = controller.step(&input);
         for (b, v) in self.bases.iter_mut().zip(&output.base_commands) {
             b.set_velocity(now, *v);

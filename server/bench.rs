@@ -282,6 +282,102 @@ pub fn scenarios(bc: &BenchConfig) -> Vec<Scenario> {
     out
 }
 
+/// A simulated console without a clock: the simulator, its back ends and the controller,
+/// stepped tick by tick with time as an input. What the bench and the tests drive.
+pub struct Session {
+    /// The simulated world (ground truth; faults such as [`SimWorld::hold_back_arm`]).
+    pub world: SharedWorld,
+    /// The back ends (the simulator's).
+    pub backends: crate::backend::Backends,
+    /// The control core.
+    pub controller: Controller,
+    /// The config it runs (noise and law as asked).
+    pub config: Config,
+    /// Tick length, seconds.
+    pub dt: f64,
+    ticks: u64,
+    poses: Vec<Option<Stamped>>,
+}
+
+impl Session {
+    /// A session on `bc` with the follower law `law`, localisation noise on (the config's, or
+    /// the simulator's defaults for a noiseless config) or off.
+    pub fn new(bc: &BenchConfig, law: FollowerLaw, noise: bool) -> Session {
+        let mut config = bc.config.clone();
+        config.control.follower.law = law;
+        let mocap = &mut config.localisation.simulator;
+        if !noise {
+            mocap.noise_position_m = 0.0;
+            mocap.noise_angle_rad = 0.0;
+        } else if mocap.noise_position_m == 0.0 && mocap.noise_angle_rad == 0.0 {
+            let defaults = crate::config::SimMocapConfig::default();
+            mocap.noise_position_m = defaults.noise_position_m;
+            mocap.noise_angle_rad = defaults.noise_angle_rad;
+        }
+        let system = Arc::clone(&bc.system);
+        let world = SharedWorld::new(SimWorld::new(Arc::clone(&system), &config));
+        let backends = world.backends();
+        let controller = Controller::new(Arc::clone(&system), config.control.clone())
+            .with_filter(config.localisation.filter.clone());
+        let dt = 1.0 / config.control.rate_hz;
+        Session {
+            world,
+            backends,
+            controller,
+            config,
+            dt,
+            ticks: 0,
+            poses: Vec::new(),
+        }
+    }
+
+    /// The time of the next tick.
+    pub fn time(&self) -> f64 {
+        self.ticks as f64 * self.dt
+    }
+
+    /// What the controller would get on the next tick (the world advanced to it), without
+    /// running it: for timing the controller alone.
+    pub fn next_input(&mut self, axes: [f64; 6], deadman: bool) -> crate::control::TickInput {
+        let t = self.time();
+        let operator = OperatorInput {
+            session: Some(1),
+            command: Some(OperatorCommand {
+                seq: self.ticks + 1,
+                axes,
+                deadman,
+                received: t,
+            }),
+        };
+        let system = Arc::clone(self.controller.system());
+        self.backends
+            .read(&system, t, operator, Vec::new(), &mut self.poses)
+            .0
+    }
+
+    /// One tick with the operator holding `axes` and the deadman as given, and `events`.
+    pub fn tick(
+        &mut self,
+        axes: [f64; 6],
+        deadman: bool,
+        events: Vec<Event>,
+    ) -> crate::backend::TickRecord {
+        let t = self.time();
+        self.ticks += 1;
+        let operator = OperatorInput {
+            session: Some(1),
+            command: Some(OperatorCommand {
+                seq: self.ticks,
+                axes,
+                deadman,
+                received: t,
+            }),
+        };
+        self.backends
+            .tick(&mut self.controller, t, operator, events, &mut self.poses)
+    }
+}
+
 /// Runs one scenario.
 pub fn run(bc: &BenchConfig, s: &Scenario) -> Metrics {
     run_traced(bc, s, None)
@@ -294,23 +390,10 @@ pub fn run_traced(
     s: &Scenario,
     mut trace: Option<&mut dyn std::io::Write>,
 ) -> Metrics {
-    let mut config = bc.config.clone();
-    config.control.follower.law = s.law;
-    let mocap = &mut config.localisation.simulator;
-    if !s.noise {
-        mocap.noise_position_m = 0.0;
-        mocap.noise_angle_rad = 0.0;
-    } else if mocap.noise_position_m == 0.0 && mocap.noise_angle_rad == 0.0 {
-        let defaults = crate::config::SimMocapConfig::default();
-        mocap.noise_position_m = defaults.noise_position_m;
-        mocap.noise_angle_rad = defaults.noise_angle_rad;
-    }
+    let mut session = Session::new(bc, s.law, s.noise);
+    let config = session.config.clone();
     let system = Arc::clone(&bc.system);
-    let world = SharedWorld::new(SimWorld::new(Arc::clone(&system), &config));
-    let mut backends = world.backends();
-    let mut controller = Controller::new(Arc::clone(&system), config.control.clone())
-        .with_filter(config.localisation.filter.clone());
-    let dt = 1.0 / config.control.rate_hz;
+    let dt = session.dt;
     // Settle (the pose filters converge), press the deadman with the sticks centred (the
     // object and the formation are established), then drive.
     let mut script: Vec<(f64, [f64; 6], bool)> =
@@ -328,13 +411,10 @@ pub fn run_traced(
         group: u64::from(s.group),
         targets: s.targets.clone(),
     };
-    let leader = controller
-        .system()
-        .part(&s.targets[0])
-        .and_then(|p| match p {
-            crate::system::Part::Base(b) => Some(b),
-            crate::system::Part::Arm(_) => None,
-        });
+    let leader = system.part(&s.targets[0]).and_then(|p| match p {
+        crate::system::Part::Base(b) => Some(b),
+        crate::system::Part::Arm(_) => None,
+    });
     let followers: Vec<usize> =
         if matches!(group, Group::BasesCarryObject | Group::BasesObjectFixed) {
             (0..system.m()).filter(|b| Some(*b) != leader).collect()
@@ -343,7 +423,6 @@ pub fn run_traced(
         };
     let asked_speed = config.control.speeds.base_linear * s.stick;
 
-    let mut poses: Vec<Option<Stamped>> = Vec::new();
     let mut metrics = Metrics {
         min_reach_margin: f64::INFINITY,
         min_step_scale: 1.0,
@@ -368,8 +447,7 @@ pub fn run_traced(
     let mut best_speed: f64 = 0.0;
     let ticks = (total / dt).round() as usize;
     for k in 0..ticks {
-        let seq = k as u64 + 1;
-        let t = k as f64 * dt;
+        let t = session.time();
         let mut at = 0.0;
         let (axes, deadman) = script
             .iter()
@@ -378,22 +456,14 @@ pub fn run_traced(
                 t < at
             })
             .map_or(([0.0; 6], false), |(_, a, dm)| (*a, *dm));
-        let operator = OperatorInput {
-            session: Some(1),
-            command: Some(OperatorCommand {
-                seq,
-                axes,
-                deadman,
-                received: t,
-            }),
-        };
         let events = if k == 0 {
             vec![select.clone()]
         } else {
             Vec::new()
         };
-        let rec = backends.tick(&mut controller, t, operator, events, &mut poses);
+        let rec = session.tick(axes, deadman, events);
         let out = &rec.output;
+        let world = &session.world;
         if let Some(w) = trace.as_mut() {
             if k == 0 {
                 let mut head = String::from("t,deadman,scale,strain_mm");
@@ -417,32 +487,6 @@ pub fn run_traced(
                 out.step_scale,
                 rec.truth.as_ref().map_or(0.0, |x| x.strain * 1e3)
             );
-            if std::env::var("TRACE_GAINS").is_ok() {
-                let _ = write!(
-                    row,
-                    " gains {:?} est_err_mm {:?}",
-                    controller
-                        .speed_gains()
-                        .iter()
-                        .map(|g| format!("{:.3}/{:.3}/{:.3}", g[0], g[1], g[2]))
-                        .collect::<Vec<_>>(),
-                    (0..system.m())
-                        .map(
-                            |b| out.world_from_base[b].map_or("-".to_string(), |e| format!(
-                                "{:.2}mm/{:.2}mrad",
-                                (e.translation.vector
-                                    - world.world_from_base(b).translation.vector)
-                                    .norm()
-                                    * 1e3,
-                                (e.rotation * world.world_from_base(b).rotation.inverse())
-                                    .scaled_axis()
-                                    .z
-                                    * 1e3
-                            ))
-                        )
-                        .collect::<Vec<_>>()
-                );
-            }
             for b in 0..system.m() {
                 let p = Planar::from_pose(&world.world_from_base(b));
                 let c = out.base_commands[b];
@@ -715,6 +759,77 @@ pub fn table(outcomes: &[Outcome]) -> String {
     out
 }
 
+/// The worst of every measure per config and group (over manoeuvres, sticks and noise; the
+/// closed-loop law, the paper's open loop beside it).
+pub fn summary(outcomes: &[Outcome]) -> String {
+    let mut keys: Vec<(String, u8)> = outcomes
+        .iter()
+        .map(|o| (o.scenario.config.clone(), o.scenario.group))
+        .collect();
+    keys.dedup();
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "| config | group | follower RMS / max, cm | (gait-averaged) | open loop RMS / max, cm | strain max, mm | min reach margin, cm | min step | straight speed | stop, s |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    let worst = |v: &mut dyn Iterator<Item = f64>| v.fold(f64::NAN, f64::max);
+    let least = |v: &mut dyn Iterator<Item = f64>| v.fold(f64::NAN, f64::min);
+    for (config, group) in keys {
+        let pick = |law: FollowerLaw| -> Vec<&Metrics> {
+            outcomes
+                .iter()
+                .filter(|o| {
+                    o.scenario.config == config
+                        && o.scenario.group == group
+                        && o.scenario.law == law
+                })
+                .map(|o| &o.metrics)
+                .collect()
+        };
+        let (closed_set, open_set) = (pick(FollowerLaw::ClosedLoop), pick(FollowerLaw::OpenLoop));
+        let closed = || closed_set.iter().copied();
+        let open = || open_set.iter().copied();
+        let cmo = |v: f64| {
+            if v.is_nan() {
+                "–".to_string()
+            } else {
+                format!("{:.1}", v * 1e2)
+            }
+        };
+        let follow = format!(
+            "{} / {}",
+            cmo(worst(&mut closed().filter_map(|m| m.follower_raw_rms))),
+            cmo(worst(&mut closed().filter_map(|m| m.follower_raw_max)))
+        );
+        let averaged = format!(
+            "{} / {}",
+            cmo(worst(&mut closed().filter_map(|m| m.follower_rms))),
+            cmo(worst(&mut closed().filter_map(|m| m.follower_max)))
+        );
+        let opened = format!(
+            "{} / {}",
+            cmo(worst(&mut open().filter_map(|m| m.follower_rms))),
+            cmo(worst(&mut open().filter_map(|m| m.follower_max)))
+        );
+        let speed = least(&mut closed().filter_map(|m| m.speed_ratio));
+        let _ = writeln!(
+            out,
+            "| {config} | {group} | {follow} | {averaged} | {opened} | {:.2} | {:.1} | {:.2} | {} | {:.2} |",
+            worst(&mut closed().map(|m| m.strain_max)) * 1e3,
+            least(&mut closed().map(|m| m.min_reach_margin)) * 1e2,
+            least(&mut closed().map(|m| m.min_step_scale)),
+            if speed.is_nan() {
+                "–".to_string()
+            } else {
+                format!("{speed:.2}")
+            },
+            worst(&mut closed().map(|m| m.time_to_stop)),
+        );
+    }
+    out
+}
+
 /// How the results stand against the goals.
 #[derive(Clone, Debug, Serialize)]
 pub struct Goals {
@@ -842,6 +957,7 @@ pub fn cli(
         println!("{report}");
     } else {
         print!("{}", table(&outcomes));
+        println!("\nworst per config and group:\n\n{}", summary(&outcomes));
         println!(
             "\n{} scenarios in {:.1} s",
             outcomes.len(),

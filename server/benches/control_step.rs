@@ -1,10 +1,14 @@
-//! One control step of the core, per mode group and system size (`cargo bench`).
+//! One control step of the core (`cargo bench`), two ways:
 //!
-//! Systems are units on a circle around a shared object (`control::ideal::circle_system`):
-//! 2, 8, 32 and 64 mobile manipulators (arm on a holonomic base), and 128 units as 64 fixed arms
-//! plus 64 bases without arms (target sets are 64-bit masks: at most 64 arms and 64 bases).
-//! Each measurement is one `Controller::step` from a warmed state (object held, formation
-//! captured) with the deadman held and a small command on every axis.
+//! - `control_step`: per mode group and system size, on units on a circle around a shared
+//!   object (`control::ideal::circle_system`) with ideal base dynamics: 2, 8, 32 and 64 mobile
+//!   manipulators (arm on a holonomic base), and 128 units as 64 fixed arms plus 64 bases
+//!   without arms (target sets are 64-bit masks: at most 64 arms and 64 bases). One
+//!   `Controller::step` from a warmed state (object held, formation captured) with the deadman
+//!   held and a small command on every axis.
+//! - `shipped`: the shipped simulated systems (the paper's simulation, its legged experiment,
+//!   the ring of six) in groups 4, 5 and 6, one step taken 2 s into a full-stick drive on the
+//!   embedded simulator, where the limits act and the stop predictions cover legged bases.
 
 use coop_teleop::config::{ControlConfig, FilterConfig};
 use coop_teleop::control::ideal::{CircleSpec, circle_system};
@@ -100,5 +104,61 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// A step of the shipped systems mid-drive.
+fn shipped(c: &mut Criterion) {
+    use coop_teleop::bench::{BenchConfig, Session};
+    use coop_teleop::config::FollowerLaw;
+    let mut group = c.benchmark_group("shipped");
+    for (file, name) in [
+        ("config/sim-paper.toml", "sim-paper"),
+        ("config/legged-sim.toml", "legged-sim"),
+        ("config/large.toml", "large"),
+    ] {
+        let Ok(bc) = BenchConfig::load(std::path::Path::new(file)) else {
+            continue;
+        };
+        for (g, axes) in [
+            (4u64, [0.6, 0.0, 0.3, 0.5, 0.0, 0.0]),
+            (5, [1.0, 0.0, 0.0, 0.0, 0.0, 0.4]),
+            (6, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        ] {
+            if coop_teleop::modes::Group::from_number(g)
+                .is_none_or(|grp| grp.count(bc.system.n() as u32, bc.system.m() as u32) == 0)
+            {
+                continue;
+            }
+            let mut s = Session::new(&bc, FollowerLaw::ClosedLoop, true);
+            let mut events = vec![Event::Select {
+                group: g,
+                targets: vec![],
+            }];
+            while s.time() < 3.5 {
+                let t = s.time();
+                let (a, deadman) = if t < 1.2 {
+                    ([0.0; 6], false)
+                } else if t < 1.5 {
+                    ([0.0; 6], true)
+                } else {
+                    (axes, true)
+                };
+                s.tick(a, deadman, std::mem::take(&mut events));
+            }
+            let input = s.next_input(axes, true);
+            group.bench_with_input(
+                BenchmarkId::new(format!("group{g}"), name),
+                &input,
+                |b, input| {
+                    b.iter_batched_ref(
+                        || s.controller.clone(),
+                        |ctl| black_box(ctl.step(input)),
+                        BatchSize::SmallInput,
+                    )
+                },
+            );
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench, shipped);
 criterion_main!(benches);
