@@ -316,3 +316,70 @@ async fn large_system_direct_selection_and_cooperative_motion() {
     .await;
     op.close().await;
 }
+
+/// Issue 8's drive on the paper's legged system, in real time: group 5 with the left stick up
+/// (0.9) and the right stick at 0.3 for 4 s, then group 6 with the left stick up-left for 3 s.
+/// It used to crush the object by 75 mm and leave aliengo.arm 7.7 cm outside its reach.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_legged_drive_of_issue_8_keeps_the_grasp_and_the_reach() {
+    let _serial = SERIAL.lock().await;
+    let server = Server::start("config/legged-sim.toml");
+    let mut op = Operator::connect(&server).await;
+    let mut obs = connect(&server.ws_url("role=observer")).await;
+    let check = |s: &Value| {
+        if let Some(o) = s.get("object").filter(|o| o["held"] == true) {
+            let strain = o["strain_simulated"].as_f64().expect("simulated strain");
+            assert!(
+                strain < 0.004,
+                "grasp strain {strain} m at tick {} (group {}, loop {})",
+                s["tick"],
+                s["mode"]["group"],
+                s["loop"]
+            );
+        }
+        for r in s["robots"].as_array().expect("robots") {
+            if let Some(m) = r["arm"]["reach_margin"].as_f64() {
+                assert!(m >= -1e-6, "{} target outside its reach by {m} m", r["id"]);
+            }
+        }
+    };
+    enter(&mut op, &mut obs, 5, &["a1.base", "aliengo.base"]).await;
+    obs.state_where(5.0, "the object held", |s| s["object"]["held"] == true)
+        .await;
+    let states = drive(
+        &mut op,
+        &mut obs,
+        [0.9, 0.0, 0.0, 0.0, 0.0, 0.3],
+        4.0,
+        check,
+    )
+    .await;
+    let moved = states.last().expect("states");
+    assert!(
+        dist(base_p(moved, 0), base_p(&states[0], 0)) > 0.3,
+        "the formation drove"
+    );
+    // Press 6 with the stick still up-left: it counts as zero until centred, then drives.
+    op.select(6, &["a1.base", "aliengo.base"]).await;
+    drive(
+        &mut op,
+        &mut obs,
+        [0.9, 0.9, 0.0, 0.0, 0.0, 0.0],
+        0.5,
+        check,
+    )
+    .await;
+    op.set([0.0; 6], true);
+    drive(&mut op, &mut obs, [0.0; 6], 0.5, check).await;
+    drive(
+        &mut op,
+        &mut obs,
+        [0.9, 0.9, 0.0, 0.0, 0.0, 0.0],
+        3.0,
+        check,
+    )
+    .await;
+    op.set([0.0; 6], false);
+    drive(&mut op, &mut obs, [0.0; 6], 1.5, check).await;
+    op.close().await;
+}
