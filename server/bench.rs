@@ -18,7 +18,7 @@
 //! smallest fraction of the step the limits let through, how fast the leader went against
 //! what was asked (straight drives), and how long the bases took to stop.
 
-use crate::config::{Config, FollowerLaw, LocalisationSource};
+use crate::config::{ControlConfig, FollowerLaw, LocalisationPlan, Plan, SimPlan};
 use crate::control::Controller;
 use crate::control::safety::{OperatorCommand, OperatorInput};
 use crate::control::{Event, Stamped};
@@ -72,7 +72,7 @@ impl Manoeuvre {
     }
 
     /// The stick script: `(seconds, axes)` segments.
-    fn segments(self, stick: f64, config: &Config) -> Vec<(f64, [f64; 6])> {
+    fn segments(self, stick: f64, control: &ControlConfig) -> Vec<(f64, [f64; 6])> {
         let s = stick;
         let axes = |x: f64, y: f64, z: f64, r: f64, p: f64, w: f64| [x, y, z, r, p, w];
         match self {
@@ -83,8 +83,8 @@ impl Manoeuvre {
                 .flat_map(|_| [(0.8, axes(s, 0.0, 0.0, 0.0, 0.0, 0.0)), (0.6, [0.0; 6])])
                 .collect(),
             Manoeuvre::Course => {
-                let v = (config.control.speeds.base_linear * s).max(1e-3);
-                let w = (config.control.speeds.base_angular * s).max(1e-3);
+                let v = (control.speeds.base_linear * s).max(1e-3);
+                let w = (control.speeds.base_angular * s).max(1e-3);
                 vec![
                     ((2.0 / v).min(10.0), axes(s, 0.0, 0.0, 0.0, 0.0, 0.0)),
                     (
@@ -188,8 +188,10 @@ fn rms(v: &[f64]) -> f64 {
 pub struct BenchConfig {
     /// Name (file stem).
     pub name: String,
-    /// The parsed config.
-    pub config: Config,
+    /// Its plan.
+    pub plan: Plan,
+    /// Its simulator (every part of a bench config is simulated).
+    pub sim: SimPlan,
     /// Its system.
     pub system: Arc<System>,
 }
@@ -197,19 +199,23 @@ pub struct BenchConfig {
 impl BenchConfig {
     /// Loads `file`; refuses configs that are not entirely simulated.
     pub fn load(file: &Path) -> anyhow::Result<BenchConfig> {
-        let (config, system) = System::load(file)?;
-        if config.units.iter().any(|u| u.rosbridge.is_some())
-            || config.localisation.source != LocalisationSource::Simulator
-        {
+        let plan = crate::config::load(file)?;
+        let b = &plan.backends;
+        let sim = b
+            .simulator
+            .clone()
+            .filter(|_| b.robots.is_empty() && b.localisation == LocalisationPlan::Simulator);
+        let Some(sim) = sim else {
             anyhow::bail!(
                 "{}: the bench runs simulated systems only (no rosbridge units, [localisation] source = \"simulator\")",
                 file.display()
             );
-        }
+        };
         Ok(BenchConfig {
             name: crate::config::default_name(file),
-            config,
-            system: Arc::new(system),
+            system: Arc::new(plan.system.clone()),
+            plan,
+            sim,
         })
     }
 }
@@ -291,8 +297,8 @@ pub struct Session {
     pub backends: crate::backend::Backends,
     /// The control core.
     pub controller: Controller,
-    /// The config it runs (noise and law as asked).
-    pub config: Config,
+    /// The plan it runs (noise and law as asked).
+    pub plan: Plan,
     /// Tick length, seconds.
     pub dt: f64,
     ticks: u64,
@@ -303,9 +309,10 @@ impl Session {
     /// A session on `bc` with the follower law `law`, localisation noise on (the config's, or
     /// the simulator's defaults for a noiseless config) or off.
     pub fn new(bc: &BenchConfig, law: FollowerLaw, noise: bool) -> Session {
-        let mut config = bc.config.clone();
-        config.control.follower.law = law;
-        let mocap = &mut config.localisation.simulator;
+        let mut plan = bc.plan.clone();
+        plan.control.follower.law = law;
+        let mut sim = bc.sim.clone();
+        let mocap = &mut sim.mocap;
         if !noise {
             mocap.noise_position_m = 0.0;
             mocap.noise_angle_rad = 0.0;
@@ -315,16 +322,16 @@ impl Session {
             mocap.noise_angle_rad = defaults.noise_angle_rad;
         }
         let system = Arc::clone(&bc.system);
-        let world = SharedWorld::new(SimWorld::new(Arc::clone(&system), &config));
+        let world = SharedWorld::new(SimWorld::new(Arc::clone(&system), &sim));
         let backends = world.backends();
-        let controller = Controller::new(Arc::clone(&system), config.control.clone())
-            .with_filter(config.localisation.filter.clone());
-        let dt = 1.0 / config.control.rate_hz;
+        let controller = Controller::new(Arc::clone(&system), plan.control.clone())
+            .with_filter(plan.filter.clone());
+        let dt = 1.0 / plan.control.rate_hz;
         Session {
             world,
             backends,
             controller,
-            config,
+            plan,
             dt,
             ticks: 0,
             poses: Vec::new(),
@@ -391,7 +398,7 @@ pub fn run_traced(
     mut trace: Option<&mut dyn std::io::Write>,
 ) -> Metrics {
     let mut session = Session::new(bc, s.law, s.noise);
-    let config = session.config.clone();
+    let control = session.plan.control.clone();
     let system = Arc::clone(&bc.system);
     let dt = session.dt;
     // Settle (the pose filters converge), press the deadman with the sticks centred (the
@@ -399,7 +406,7 @@ pub fn run_traced(
     let mut script: Vec<(f64, [f64; 6], bool)> =
         vec![(1.2, [0.0; 6], false), (0.3, [0.0; 6], true)];
     let motion_start = 1.5;
-    let segments = s.manoeuvre.segments(s.stick, &config);
+    let segments = s.manoeuvre.segments(s.stick, &control);
     let motion_end = motion_start + segments.iter().map(|(d, _)| d).sum::<f64>();
     script.extend(segments.into_iter().map(|(d, a)| (d, a, true)));
     script.push((2.0, [0.0; 6], true));
@@ -421,7 +428,7 @@ pub fn run_traced(
         } else {
             Vec::new()
         };
-    let asked_speed = config.control.speeds.base_linear * s.stick;
+    let asked_speed = control.speeds.base_linear * s.stick;
 
     let mut metrics = Metrics {
         min_reach_margin: f64::INFINITY,

@@ -1,6 +1,7 @@
 //! Text and JSON reports of the command-line tools (`modes`, `check-config`), kept apart from
 //! argument parsing so they can be tested.
 
+use crate::config::{Drive, LocalisationPlan, Plan, Transport};
 use crate::modes::{self, GroupCount, ModeError, describe, iter_modes};
 use crate::system::System;
 use serde::Serialize;
@@ -141,8 +142,8 @@ pub fn synthetic_system(n: u64, m: u64) -> Result<System, String> {
             }
         }
     }
-    System::from_text(&text, std::path::Path::new("synthetic.toml"))
-        .map(|(_, s)| s)
+    crate::config::from_text(&text, std::path::Path::new("synthetic.toml"))
+        .map(|p| p.system)
         .map_err(|e| e.to_string())
 }
 
@@ -186,6 +187,75 @@ pub fn system_summary(system: &System) -> String {
             .collect();
         let _ = writeln!(out, "  modes: {} ({})", c.total, per.join(" "));
     }
+    out
+}
+
+/// The `check-config` summary of a plan: the system, and what drives and localises it.
+pub fn plan_summary(plan: &Plan) -> String {
+    let system = &plan.system;
+    let b = &plan.backends;
+    let mut out = system_summary(system);
+    let drive = |d: Drive| match d {
+        Drive::Simulator => "simulator".to_string(),
+        Drive::Robot(r) => b.robots.get(r).map_or_else(String::new, |r| {
+            format!(
+                "rosbridge {} (ROS {})",
+                r.rosbridge.url,
+                u8::from(r.rosbridge.ros_version)
+            )
+        }),
+    };
+    for u in &system.units {
+        let by: Vec<String> = u
+            .base
+            .map(|j| format!("base: {}", drive(b.bases[j])))
+            .into_iter()
+            .chain(u.arm.map(|i| format!("arm: {}", drive(b.arms[i]))))
+            .collect();
+        let _ = writeln!(out, "  {:<10} driven by {}", u.id, by.join(", "));
+    }
+    let localisation = match &b.localisation {
+        LocalisationPlan::Simulator => "the simulator's motion capture".to_string(),
+        LocalisationPlan::NatNet(n) => {
+            let s = &n.settings;
+            let how = match s.transport {
+                Transport::Multicast => format!("multicast {} via {}", s.multicast_group, s.local),
+                Transport::Unicast => format!("unicast via {}", s.local),
+            };
+            let bodies: Vec<String> = system
+                .bases
+                .iter()
+                .zip(&n.bodies)
+                .map(|(base, body)| format!("{} = {body}", base.id))
+                .collect();
+            format!("Motive at {} ({how}); {}", s.server, bodies.join(", "))
+        }
+        LocalisationPlan::Ros(robots) => {
+            let topics: Vec<String> = robots
+                .iter()
+                .filter_map(|r| b.robots.get(*r))
+                .map(|r| {
+                    format!(
+                        "{}: {}",
+                        r.unit_id,
+                        r.rosbridge.pose_topic.as_deref().unwrap_or("?")
+                    )
+                })
+                .collect();
+            format!("ROS pose topics ({})", topics.join(", "))
+        }
+    };
+    let _ = writeln!(out, "  localisation: {localisation}");
+    let _ = writeln!(
+        out,
+        "  control: {} Hz, watchdog {} s; web: {} ({} Hz state, {} Hz commands); server gamepad: {}",
+        plan.control.rate_hz,
+        plan.control.watchdog_s,
+        plan.server.bind,
+        plan.server.broadcast_hz,
+        plan.server.command_rate_hz,
+        if plan.gamepad.enabled { "on" } else { "off" }
+    );
     out
 }
 

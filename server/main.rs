@@ -4,7 +4,6 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use coop_teleop::system::System;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -101,7 +100,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             list,
         }) => {
             let system = match (config, arms) {
-                (Some(file), _) => System::load(&file)?.1,
+                (Some(file), _) => coop_teleop::config::load(&file)?.system,
                 (None, Some(n)) => {
                     coop_teleop::cli::synthetic_system(n, bases).map_err(anyhow::Error::msg)?
                 }
@@ -116,9 +115,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::CheckConfig { file }) => {
-            let (_, system) = System::load(&file).with_context(|| "the config is not valid")?;
+            // Exactly what `serve --config FILE` loads: it accepts what serve starts.
+            let (plan, _) = coop_teleop::runtime::load_config(Some(&file))
+                .with_context(|| "the config is not valid")?;
             println!("{}: ok", file.display());
-            print!("{}", coop_teleop::cli::system_summary(&system));
+            print!("{}", coop_teleop::cli::plan_summary(&plan));
             Ok(())
         }
         Some(Command::Bench {

@@ -729,9 +729,9 @@ kind = "holonomic"
 base_from_mount = {}
 reach = { max_radius = 0.7 }
 "#;
-        System::from_text(text, Path::new("p.toml"))
+        crate::config::from_text(text, Path::new("p.toml"))
             .expect("valid")
-            .1
+            .system
     }
 
     #[test]

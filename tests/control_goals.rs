@@ -64,8 +64,8 @@ fn the_bench_goals_hold_on_every_shipped_config() {
 fn the_strain_guard_freezes_when_an_arm_is_stuck_and_lets_go_when_it_is_not() {
     let bc = BenchConfig::load(Path::new("config/sim-paper.toml")).expect("config");
     let mut s = Session::new(&bc, FollowerLaw::ClosedLoop, true);
-    let freeze_m = s.config.control.strain.freeze_m;
-    let warn_m = s.config.control.strain.warn_m;
+    let freeze_m = s.plan.control.strain.freeze_m;
+    let warn_m = s.plan.control.strain.warn_m;
     let select = Event::Select {
         group: 4,
         targets: vec!["husky.arm".into(), "dingo.arm".into()],

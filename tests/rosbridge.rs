@@ -10,11 +10,11 @@ mod common;
 
 use common::rosbridge::{Flavour, Peer, Rec, TICK};
 use coop_teleop::backend::{Clock, Manipulator, MobileBase, PoseSource};
+use coop_teleop::config::RobotPlan;
 use coop_teleop::control::safety::{OperatorCommand, OperatorInput};
 use coop_teleop::control::{ArmFeedback, Controller, Event, TickInput};
 use coop_teleop::geometry::{BaseVelocity, Iso, rotation_rpy};
 use coop_teleop::ros::{RobotParts, RosBase, RosPoses, RosRobot, RosbridgeConfig};
-use coop_teleop::system::System;
 use nalgebra::Translation3;
 use serde_json::json;
 use std::path::Path;
@@ -46,6 +46,19 @@ fn drive(limit: Duration, mut tick: impl FnMut(), mut cond: impl FnMut() -> bool
 
 fn section(text: &str) -> RosbridgeConfig {
     toml::from_str(text).expect("valid rosbridge section")
+}
+
+/// Checks a section as the config loader does and starts its robot.
+fn connect(
+    rt: &Runtime,
+    clock: Clock,
+    unit: &str,
+    parts: RobotParts,
+    config: &RosbridgeConfig,
+    control_rate_hz: f64,
+) -> RosRobot {
+    let plan = RobotPlan::new(unit, parts, config, control_rate_hz).expect("valid");
+    RosRobot::connect(rt.handle(), clock, &plan)
 }
 
 const BOTH: RobotParts = RobotParts {
@@ -100,8 +113,7 @@ publish_rate_hz = 50
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot =
-        RosRobot::connect(rt.handle(), clock, "husky", BOTH, &config, 250.0).expect("valid");
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 250.0);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     assert!(robot.take_base().is_none() && robot.take_arm().is_none());
@@ -233,8 +245,7 @@ fn base_rig(flavour: Flavour, extra: &str) -> BaseRig {
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot =
-        RosRobot::connect(rt.handle(), clock, "dingo", BASE, &config, 250.0).expect("valid");
+    let mut robot = connect(&rt, clock, "dingo", BASE, &config, 250.0);
     let base = robot.take_base().expect("base");
     BaseRig {
         base,
@@ -326,8 +337,7 @@ reconnect_max_s = 0.4
 "#,
         peer.url()
     ));
-    let mut robot =
-        RosRobot::connect(rt.handle(), clock, "husky", BOTH, &config, 100.0).expect("valid");
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 100.0);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     let moving = BaseVelocity {
@@ -438,8 +448,7 @@ fn refused_connection_is_reported_and_retried() {
         "url = \"ws://{addr}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2"
     ));
     let clock = Clock::start();
-    let mut robot =
-        RosRobot::connect(rt.handle(), clock, "a1", BASE, &config, 100.0).expect("valid");
+    let mut robot = connect(&rt, clock, "a1", BASE, &config, 100.0);
     let base = robot.take_base().expect("base");
     let seen = wait_until(LIMIT, || {
         let l = base.link(clock.now());
@@ -514,8 +523,7 @@ feedback_timeout_s = 0.3
         pose_json(Flavour::Ros2, frame, [0.4, 0.1, 0.3], identity),
     );
     let clock = Clock::start();
-    let mut robot =
-        RosRobot::connect(rt.handle(), clock, "jaco", parts, &config, 100.0).expect("valid");
+    let mut robot = connect(&rt, clock, "jaco", parts, &config, 100.0);
     let arm = robot.take_arm().expect("arm");
     let x_is = |x: f64| {
         arm.ee_pose()
@@ -603,7 +611,6 @@ kind = "holonomic"
 
 #[test]
 fn odometry_and_localisation_pose_topics() {
-    let (_, system) = System::from_text(BASE_SYSTEM, Path::new("t.toml")).expect("valid system");
     let BaseRig {
         base,
         robot,
@@ -624,13 +631,16 @@ fn odometry_and_localisation_pose_topics() {
                             "angular": {"x": 0.0, "y": 0.0, "z": 0.3}},
                   "covariance": vec![0.0; 36]},
     });
+    // A ROS-localised base needs a rosbridge section: the loader refuses the config otherwise.
+    let ros_localised = format!("[localisation]\nsource = \"ros\"\n{BASE_SYSTEM}");
+    let refused = coop_teleop::config::from_text(&ros_localised, Path::new("t.toml"))
+        .expect_err("dingo has no rosbridge section")
+        .to_string();
     assert!(
-        RosPoses::new(&system, [])
-            .expect_err("no robots")
-            .to_string()
-            .contains("unit `dingo`: rosbridge: localisation source is \"ros\"")
+        refused.contains("unit `dingo`: base: localisation source is \"ros\""),
+        "{refused}"
     );
-    let mut poses = RosPoses::new(&system, [&robot]).expect("dingo has a pose topic");
+    let mut poses = RosPoses::new(&[&robot]);
     // Connected, but odometry is configured and has not arrived: the base link is down.
     assert!(wait_until(LIMIT, || robot.link(clock.now()).up));
     let l = base.link(clock.now());
@@ -727,7 +737,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
         arm_unit("left", 0.5, &peers[0]),
         arm_unit("right", -0.5, &peers[1])
     );
-    let (config, system) = System::from_text(&text, Path::new("coop.toml")).expect("valid system");
+    let plan = coop_teleop::config::from_text(&text, Path::new("coop.toml")).expect("valid system");
     // Each peer is an ideal arm: it reports the last target it received as the EE pose.
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
@@ -739,18 +749,17 @@ fn a_silent_arm_freezes_cooperative_motion() {
         peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
     }
     let clock = Clock::start();
-    let mut arms: Vec<_> = config
-        .units
+    let mut arms: Vec<_> = plan
+        .backends
+        .robots
         .iter()
-        .map(|u| {
-            let mut r = RosRobot::for_unit(rt.handle(), clock, u, config.control.rate_hz)
-                .expect("valid")
-                .expect("a rosbridge unit");
+        .map(|r| {
+            let mut r = RosRobot::connect(rt.handle(), clock, r);
             let arm = r.take_arm().expect("arm");
             (r, arm)
         })
         .collect();
-    let mut controller = Controller::new(Arc::new(system), config.control.clone());
+    let mut controller = Controller::new(Arc::new(plan.system), plan.control.clone());
     let mut seq = 0;
     let mut step = |arms: &mut Vec<(RosRobot, coop_teleop::ros::RosArm)>,
                     deadman: bool,

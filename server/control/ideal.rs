@@ -266,7 +266,7 @@ pub fn circle_system(spec: &CircleSpec) -> (Arc<System>, IdealPlant) {
             ees.push(mount_from_ee);
         }
     }
-    let (_, system) = System::from_text(&text, std::path::Path::new("prop.toml"))
+    let plan = crate::config::from_text(&text, std::path::Path::new("prop.toml"))
         .expect("circle_system writes a valid config");
-    (Arc::new(system), IdealPlant::new(bases, ees))
+    (Arc::new(plan.system), IdealPlant::new(bases, ees))
 }

@@ -10,7 +10,7 @@
 
 use super::client::NatNetClient;
 use super::wire::{self, DataDescription, Frame, Message, ModelDefs, ServerInfo, Version};
-use super::{NatNetConfig, Transport};
+use super::{NatNetConfig, NatNetSettings, Transport};
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use serde::Serialize;
@@ -173,7 +173,9 @@ fn init_logging() {
 }
 
 impl ListenArgs {
-    fn natnet_config(&self) -> anyhow::Result<NatNetConfig> {
+    /// The settings: the config file's `[localisation.natnet]` (or the defaults), the command
+    /// line's overrides, checked as the console checks them.
+    fn natnet_settings(&self) -> anyhow::Result<NatNetSettings> {
         let mut c = match &self.config {
             Some(file) => crate::config::read(file)?.0.localisation.natnet,
             None => NatNetConfig::default(),
@@ -197,12 +199,12 @@ impl ListenArgs {
         if self.unicast {
             c.transport = Transport::Unicast;
         }
-        Ok(c)
+        Ok(NatNetSettings::from_config(&c)?)
     }
 }
 
 fn listen(args: ListenArgs) -> anyhow::Result<()> {
-    let config = args.natnet_config()?;
+    let config = args.natnet_settings()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -210,7 +212,7 @@ fn listen(args: ListenArgs) -> anyhow::Result<()> {
     rt.block_on(listen_loop(&args, &config))
 }
 
-async fn listen_loop(args: &ListenArgs, config: &NatNetConfig) -> anyhow::Result<()> {
+async fn listen_loop(args: &ListenArgs, config: &NatNetSettings) -> anyhow::Result<()> {
     let mut client = NatNetClient::bind(config)?;
     let at = client
         .frame_addr()
@@ -642,11 +644,17 @@ fn message_text(message: &Message, names: &HashMap<i32, String>) -> String {
 
 fn calibrate(args: CalibrateArgs) -> anyhow::Result<()> {
     use crate::backend::{Clock, PoseSource};
-    use crate::system::System;
     let world_from_base = super::calibrate::parse_at(&args.at)
         .map_err(anyhow::Error::msg)
         .context("--at")?;
-    let (config, system) = System::load(&args.config)?;
+    let plan = crate::config::load(&args.config)?;
+    let system = &plan.system;
+    let crate::config::LocalisationPlan::NatNet(natnet) = &plan.backends.localisation else {
+        anyhow::bail!(
+            "{}: [localisation] source is not \"natnet\": calibration samples the bases through Motive",
+            args.config.display()
+        );
+    };
     let unit = system
         .units
         .iter()
@@ -664,7 +672,7 @@ fn calibrate(args: CalibrateArgs) -> anyhow::Result<()> {
         .build()
         .context("cannot start the async runtime")?;
     let clock = Clock::start();
-    let mut poses = super::NatNetPoses::start(rt.handle(), &config, &system, clock)?;
+    let mut poses = super::NatNetPoses::start(rt.handle(), natnet, clock)?;
     let mut out = vec![None; system.m()];
     let mut samples = Vec::new();
     let mut last_stamp = f64::NEG_INFINITY;

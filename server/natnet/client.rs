@@ -20,7 +20,7 @@
 //! rate-limited (one line per kind per 10 s, with the count of those left out).
 
 use super::wire::{self, Frame, FrameLayout, Message, ServerInfo, Version, WireError};
-use super::{NatNetConfig, Transport};
+use super::{NatNetSettings, Transport};
 use socket2::{Domain, Protocol, Socket, Type};
 use std::collections::HashMap;
 use std::io;
@@ -42,7 +42,9 @@ pub enum NatNetError {
         reason: String,
     },
     /// A socket could not be opened or bound.
-    #[error("cannot open the NatNet {what} socket on {addr}: {source}")]
+    #[error(
+        "cannot open the NatNet {what} socket on {addr} (is `localisation.natnet.local` an address of this machine, and the port free?)"
+    )]
     Socket {
         /// Which socket.
         what: &'static str,
@@ -123,28 +125,10 @@ pub struct NatNetClient {
 impl NatNetClient {
     /// Opens the sockets for `config`. Must run inside a tokio runtime (it registers the sockets
     /// with the runtime's reactor); nothing is sent until [`NatNetClient::next_frame`] runs.
-    pub fn bind(config: &NatNetConfig) -> Result<Self, NatNetError> {
-        let local: Ipv4Addr = config
-            .local
-            .trim()
-            .parse()
-            .map_err(|_| NatNetError::Config {
-                field: "local",
-                value: config.local.clone(),
-                reason:
-                    "must be an IPv4 address of this machine, e.g. \"0.0.0.0\" or \"192.168.0.10\""
-                        .into(),
-            })?;
+    pub fn bind(config: &NatNetSettings) -> Result<Self, NatNetError> {
+        let local = config.local;
         let server = resolve_server(&config.server, config.command_port)?;
-        let keepalive = if config.keepalive_s.is_finite() && config.keepalive_s >= 0.05 {
-            Duration::from_secs_f64(config.keepalive_s.min(60.0))
-        } else {
-            return Err(NatNetError::Config {
-                field: "keepalive_s",
-                value: config.keepalive_s.to_string(),
-                reason: "must be a number of seconds, at least 0.05".into(),
-            });
-        };
+        let keepalive = config.keepalive;
         let command_addr = SocketAddr::V4(SocketAddrV4::new(local, 0));
         let command = udp_socket("command", command_addr, false)?;
         let mut join_error = None;
@@ -152,17 +136,7 @@ impl NatNetClient {
         let data = match config.transport {
             Transport::Unicast => None,
             Transport::Multicast => {
-                let group: Ipv4Addr = config
-                    .multicast_group
-                    .trim()
-                    .parse()
-                    .ok()
-                    .filter(Ipv4Addr::is_multicast)
-                    .ok_or_else(|| NatNetError::Config {
-                        field: "multicast_group",
-                        value: config.multicast_group.clone(),
-                        reason: "must be an IPv4 multicast address (224.0.0.0 to 239.255.255.255), Motive's default is \"239.255.42.99\"".into(),
-                    })?;
+                let group = config.multicast_group;
                 let addr =
                     SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, config.data_port));
                 let socket = udp_socket_raw("data", addr, true)?;
@@ -802,9 +776,9 @@ mod tests {
         motive
             .set_read_timeout(Some(Duration::from_millis(200)))
             .expect("timeout");
-        let config = NatNetConfig {
-            keepalive_s: 0.5,
-            ..NatNetConfig::loopback_unicast(motive.local_addr().expect("addr").port())
+        let config = NatNetSettings {
+            keepalive: Duration::from_millis(500),
+            ..NatNetSettings::loopback_unicast(motive.local_addr().expect("addr").port())
         };
         let info = ServerInfo {
             app_name: "Motive".into(),
@@ -882,35 +856,5 @@ mod tests {
             fake.join().expect("fake Motive") >= 1,
             "the model-list-changed bit makes the client ask for the model definitions again"
         );
-    }
-
-    #[test]
-    fn bad_settings_are_named() {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime");
-        let _guard = rt.enter();
-        let bad_local = NatNetConfig {
-            local: "eth0".into(),
-            ..NatNetConfig::default()
-        };
-        let e = NatNetClient::bind(&bad_local).err().expect("refused");
-        assert!(e.to_string().contains("localisation.natnet.local"), "{e}");
-        let bad_group = NatNetConfig {
-            multicast_group: "192.168.0.1".into(),
-            local: "127.0.0.1".into(),
-            data_port: 0,
-            ..NatNetConfig::default()
-        };
-        let e = NatNetClient::bind(&bad_group).err().expect("refused");
-        assert!(e.to_string().contains("multicast_group"), "{e}");
-        let bad_keepalive = NatNetConfig {
-            keepalive_s: f64::NAN,
-            transport: Transport::Unicast,
-            ..NatNetConfig::default()
-        };
-        let e = NatNetClient::bind(&bad_keepalive).err().expect("refused");
-        assert!(e.to_string().contains("keepalive_s"), "{e}");
     }
 }

@@ -3,9 +3,10 @@
 //! Construction (by the runtime, once, inside or outside the runtime's threads):
 //!
 //! ```ignore
-//! let (config, system) = System::load(path)?;
+//! let plan = coop_teleop::config::load(path)?;
+//! let LocalisationPlan::NatNet(natnet) = &plan.backends.localisation else { return };
 //! let clock = Clock::start();
-//! let poses = NatNetPoses::start(runtime.handle(), &config, &system, clock)?;
+//! let poses = NatNetPoses::start(runtime.handle(), natnet, clock)?;
 //! // hand `poses` (a `Box<dyn PoseSource>`) to the control loop
 //! ```
 //!
@@ -17,14 +18,13 @@
 //! the frame's reported latency (camera mid-exposure to transmit) when known. Dropping the
 //! `NatNetPoses` stops the task (a unicast subscription gets a DISCONNECT).
 
-use super::NatNetConfig;
+use super::NatNetSettings;
 use super::client::{NatNetClient, NatNetError, Received};
 use super::tracker::{BodySelector, Tracker};
 use super::wire::Version;
 use crate::backend::{Clock, Link, PoseSource};
-use crate::config::Config;
+use crate::config::NatNetPlan;
 use crate::control::Stamped;
-use crate::system::System;
 use std::sync::{Arc, Mutex, PoisonError};
 use tokio::sync::oneshot;
 
@@ -56,28 +56,21 @@ struct Shared {
 }
 
 impl NatNetPoses {
-    /// Starts localisation for `system`'s bases with `config.localisation.natnet`; each base is
-    /// tracked as its `[unit.base]` section says (`rigid_body_id`, else `rigid_body`, else the
-    /// unit id). See [`NatNetPoses::start_with`].
+    /// Starts localisation of the bases the plan lists (`bodies[j]` tracks base `j`) with the
+    /// plan's client settings. See [`NatNetPoses::start_with`].
     pub fn start(
         handle: &tokio::runtime::Handle,
-        config: &Config,
-        system: &System,
+        plan: &NatNetPlan,
         clock: Clock,
     ) -> Result<Self, NatNetError> {
-        NatNetPoses::start_with(
-            handle,
-            &config.localisation.natnet,
-            BodySelector::for_system(config, system),
-            clock,
-        )
+        NatNetPoses::start_with(handle, &plan.settings, plan.bodies.clone(), clock)
     }
 
     /// Starts localisation of one base per selector (index = base index): opens the sockets
     /// now and spawns the client task on `handle`.
     pub fn start_with(
         handle: &tokio::runtime::Handle,
-        natnet: &NatNetConfig,
+        natnet: &NatNetSettings,
         bodies: Vec<BodySelector>,
         clock: Clock,
     ) -> Result<Self, NatNetError> {
@@ -258,10 +251,10 @@ mod tests {
         motive
             .set_read_timeout(Some(Duration::from_secs(5)))
             .expect("timeout");
-        let config = NatNetConfig {
+        let config = NatNetSettings {
             up_axis: UpAxis::Y,
-            keepalive_s: 0.2,
-            ..NatNetConfig::loopback_unicast(motive.local_addr().expect("addr").port())
+            keepalive: Duration::from_millis(200),
+            ..NatNetSettings::loopback_unicast(motive.local_addr().expect("addr").port())
         };
         let clock = Clock::start();
         let mut poses = NatNetPoses::start_with(

@@ -19,72 +19,12 @@
 
 use super::UpAxis;
 use super::wire::{Frame, RigidBodyData};
-use crate::config::Config;
 use crate::control::Stamped;
 use crate::geometry::{Iso, pose_from_pq};
-use crate::system::System;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
-use std::fmt;
 
-/// Which Motive rigid body tracks a base.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum BodySelector {
-    /// By streaming id (`rigid_body_id`).
-    Id(i32),
-    /// By Motive name (`rigid_body`, or the unit id); needs the model definitions.
-    Name(String),
-}
-
-impl fmt::Display for BodySelector {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            BodySelector::Id(id) => write!(f, "rigid body id {id}"),
-            BodySelector::Name(name) => write!(f, "rigid body \"{name}\""),
-        }
-    }
-}
-
-impl BodySelector {
-    /// The selector of one base: `rigid_body_id`, else `rigid_body`, else the unit id.
-    pub fn for_base(rigid_body_id: Option<i32>, rigid_body: Option<&str>, unit_id: &str) -> Self {
-        match (rigid_body_id, rigid_body) {
-            (Some(id), _) => BodySelector::Id(id),
-            (None, Some(name)) => BodySelector::Name(name.to_string()),
-            (None, None) => BodySelector::Name(unit_id.to_string()),
-        }
-    }
-
-    /// One selector per base of `system`, in base order, from the `[unit.base]` sections of
-    /// `config` (the config `system` was built from).
-    pub fn for_system(config: &Config, system: &System) -> Vec<BodySelector> {
-        system
-            .bases
-            .iter()
-            .map(|base| {
-                let unit_id = system
-                    .units
-                    .get(base.unit)
-                    .map(|u| u.id.as_str())
-                    .unwrap_or_default();
-                let base_config = config.units.get(base.unit).and_then(|u| u.base.as_ref());
-                BodySelector::for_base(
-                    base_config.and_then(|b| b.rigid_body_id),
-                    base_config.and_then(|b| b.rigid_body.as_deref()),
-                    unit_id,
-                )
-            })
-            .collect()
-    }
-
-    /// True when the body with streaming id `id` is this one (`names`: id → Motive name).
-    pub fn matches(&self, id: i32, names: &HashMap<i32, String>) -> bool {
-        match self {
-            BodySelector::Id(want) => *want == id,
-            BodySelector::Name(want) => names.get(&id).is_some_and(|n| n == want),
-        }
-    }
-}
+pub use crate::config::BodySelector;
 
 /// The rotation from Motive's frame to our z-up world.
 pub fn world_from_motive(up: UpAxis) -> UnitQuaternion<f64> {
@@ -323,6 +263,9 @@ mod tests {
     #[test]
     fn selectors_come_from_the_config_and_ignore_calibration() {
         let text = r#"
+[localisation]
+source = "natnet"
+
 [[unit]]
 id = "husky"
 [unit.base]
@@ -347,8 +290,11 @@ id = "spot"
 [unit.base]
 kind = "legged"
 "#;
-        let (config, system) = System::from_text(text, Path::new("t.toml")).expect("valid");
-        let selectors = BodySelector::for_system(&config, &system);
+        let plan = crate::config::from_text(text, Path::new("t.toml")).expect("valid");
+        let crate::config::LocalisationPlan::NatNet(natnet) = plan.backends.localisation else {
+            panic!("localised by Motive");
+        };
+        let selectors = natnet.bodies;
         assert_eq!(
             selectors,
             vec![

@@ -4,21 +4,20 @@
 //! `[localisation] source = "ros"`.
 //!
 //! Lifecycle, as the runtime drives it:
-//! 1. `RosRobot::for_unit` (or `RosRobot::connect`) validates the section and spawns the
-//!    connection task on the given tokio runtime; it returns at once, the task connects in the
-//!    background and keeps reconnecting.
+//! 1. `RosRobot::connect` takes the robot's plan (its section, checked by the config loader)
+//!    and spawns the connection task on the given tokio runtime; it returns at once, the task
+//!    connects in the background and keeps reconnecting.
 //! 2. `take_base` / `take_arm` hand out the halves the control loop calls every tick;
-//!    `RosPoses::new` gathers the localisation topics of every base's unit.
+//!    `RosPoses::new` gathers the localisation topics of every base, as the plan assigns them.
 //! 3. Dropping a `RosBase` sends one zero Twist; dropping everything (or `RosRobot::close`) sends
 //!    a zero Twist if connected, withdraws the topics and closes the WebSocket.
 
+use super::RobotParts;
 use super::connection::{Connection, Feed, KIND, Spec};
-use super::{RobotParts, RosConfigError, RosConfigIssue, RosbridgeConfig};
 use crate::backend::{Clock, Link, Manipulator, MobileBase, Odometry, PoseSource};
-use crate::config::UnitConfig;
+use crate::config::RobotPlan;
 use crate::control::Stamped;
 use crate::geometry::{BaseVelocity, Iso, pose_is_finite};
-use crate::system::System;
 use std::sync::Arc;
 use std::time::Duration;
 use tracing::warn;
@@ -33,57 +32,21 @@ pub struct RosRobot {
 }
 
 impl RosRobot {
-    /// Validates `config` for a unit with `parts` and starts its connection task on `handle`.
-    /// Commands are published at `publish_rate_hz` if configured, else at `control_rate_hz`.
-    /// Returns at once; the connection comes up in the background.
-    pub fn connect(
-        handle: &tokio::runtime::Handle,
-        clock: Clock,
-        unit_id: &str,
-        parts: RobotParts,
-        config: &RosbridgeConfig,
-        control_rate_hz: f64,
-    ) -> Result<RosRobot, RosConfigError> {
-        let rate = config.publish_rate(control_rate_hz);
-        let mut issues = match config.validate(unit_id, parts) {
-            Ok(()) => Vec::new(),
-            Err(e) => e.issues,
-        };
-        if config.publish_rate_hz.is_none() && !(rate.is_finite() && (1.0..=1000.0).contains(&rate))
-        {
-            issues.push(RosConfigIssue {
-                unit: unit_id.to_string(),
-                field: "publish_rate_hz",
-                message: format!(
-                    "the control rate ({rate} Hz) cannot be the publish rate; set 1 to 1000 Hz"
-                ),
-            });
-        }
-        if !issues.is_empty() {
-            return Err(RosConfigError { issues });
-        }
-        let spec = Spec::new(unit_id, parts, config, rate);
-        Ok(RosRobot {
+    /// Starts the connection task of the robot `plan` describes on `handle`. Returns at once;
+    /// the connection comes up in the background.
+    pub fn connect(handle: &tokio::runtime::Handle, clock: Clock, plan: &RobotPlan) -> RosRobot {
+        let spec = Spec::new(
+            &plan.unit_id,
+            plan.parts,
+            &plan.rosbridge,
+            plan.publish_rate_hz,
+        );
+        RosRobot {
             conn: Arc::new(Connection::start(handle, clock, spec)),
-            parts,
+            parts: plan.parts,
             base_taken: false,
             arm_taken: false,
-        })
-    }
-
-    /// The robot of a configured unit: `None` when the unit has no `[unit.rosbridge]` section
-    /// (the simulator drives it).
-    pub fn for_unit(
-        handle: &tokio::runtime::Handle,
-        clock: Clock,
-        unit: &UnitConfig,
-        control_rate_hz: f64,
-    ) -> Result<Option<RosRobot>, RosConfigError> {
-        let Some(config) = &unit.rosbridge else {
-            return Ok(None);
-        };
-        let parts = RobotParts::of(unit);
-        RosRobot::connect(handle, clock, &unit.id, parts, config, control_rate_hz).map(Some)
+        }
     }
 
     /// The unit id.
@@ -113,11 +76,6 @@ impl RosRobot {
             conn: Arc::clone(&self.conn),
             warned: false,
         })
-    }
-
-    /// True when the section has a `pose_topic` (localisation through ROS).
-    pub fn has_pose_topic(&self) -> bool {
-        self.conn.spec.pose_topic.is_some()
     }
 
     /// Latest localisation pose (`world_from_body`, stamped at receipt), if any arrived.
@@ -225,38 +183,12 @@ pub struct RosPoses {
 }
 
 impl RosPoses {
-    /// Gathers, for every base of `system`, the robot of its unit; errors name every base unit
-    /// without a rosbridge section or without a `pose_topic`.
-    pub fn new<'a>(
-        system: &System,
-        robots: impl IntoIterator<Item = &'a RosRobot>,
-    ) -> Result<RosPoses, RosConfigError> {
-        let robots: Vec<&RosRobot> = robots.into_iter().collect();
-        let mut sources = Vec::new();
-        let mut issues = Vec::new();
-        for j in 0..system.m() {
-            let unit = system.base_unit_id(j);
-            let issue = |field, message: &str| RosConfigIssue {
-                unit: unit.to_string(),
-                field,
-                message: message.to_string(),
-            };
-            match robots.iter().find(|r| r.unit_id() == unit) {
-                None => issues.push(issue(
-                    "rosbridge",
-                    "localisation source is \"ros\", but this base's unit has no [unit.rosbridge] section",
-                )),
-                Some(r) if !r.has_pose_topic() => issues.push(issue(
-                    "pose_topic",
-                    "required with localisation source \"ros\": the world-frame PoseStamped topic of this base (e.g. from mocap4ros2 or vrpn_mocap)",
-                )),
-                Some(r) => sources.push(Arc::clone(&r.conn)),
-            }
-        }
-        if issues.is_empty() {
-            Ok(RosPoses { sources })
-        } else {
-            Err(RosConfigError { issues })
+    /// Localisation of base `j` by the pose topic of `robots[j]` (the plan's
+    /// [`crate::config::LocalisationPlan::Ros`] assignment; the loader has checked that each
+    /// has a `pose_topic`).
+    pub fn new(robots: &[&RosRobot]) -> RosPoses {
+        RosPoses {
+            sources: robots.iter().map(|r| Arc::clone(&r.conn)).collect(),
         }
     }
 }

@@ -1,70 +1,77 @@
-//! Builds the back ends a config asks for: the simulator for every unit without a `rosbridge`
-//! section, rosbridge robots for the others, and the localisation source.
+//! Starts the back ends a plan names: the simulator, one rosbridge robot per real unit, and the
+//! localisation source, and hands the control loop one [`Backends`] of capability trait objects.
+//!
+//! The plan has resolved every assignment already (which back end drives each base and arm,
+//! which localises them), so the only errors left are the machine's: a NatNet socket that
+//! cannot be opened.
 
 use super::control_loop::Backends;
 use crate::backend::{Clock, Manipulator, MobileBase, PoseSource, Steppable};
-use crate::config::{Config, LocalisationSource};
+use crate::config::{BackendPlan, Drive, LocalisationPlan};
 use crate::natnet::NatNetPoses;
 use crate::ros::{RosPoses, RosRobot};
 use crate::sim::{SharedWorld, SimWorld};
 use crate::system::System;
-use anyhow::bail;
+use anyhow::Context;
 use std::sync::Arc;
 
-/// Builds every back end; network back ends start connecting on `handle` in the background.
-pub fn build(
-    config: &Config,
+/// Starts every back end of `plan`; network back ends connect on `handle` in the background.
+pub fn start(
+    plan: &BackendPlan,
     system: &Arc<System>,
     handle: &tokio::runtime::Handle,
     clock: Clock,
 ) -> anyhow::Result<Backends> {
-    let mut robots: Vec<Option<RosRobot>> = config
-        .units
+    let mut robots: Vec<RosRobot> = plan
+        .robots
         .iter()
-        .map(|u| RosRobot::for_unit(handle, clock, u, config.control.rate_hz))
-        .collect::<Result<_, _>>()?;
-    let sim = crate::sim::needed(config)
-        .then(|| SharedWorld::new(SimWorld::new(Arc::clone(system), config)));
-    if config.localisation.source == LocalisationSource::Simulator
-        && let Some(b) = system.bases.iter().find(|b| robots[b.unit].is_some())
-    {
-        bail!(
-            "[localisation] source = \"simulator\" cannot localise {}, which is a real robot (it has a \
-             rosbridge section): use source = \"natnet\" or \"ros\"",
-            b.id
-        );
-    }
+        .map(|r| RosRobot::connect(handle, clock, r))
+        .collect();
+    let sim = plan
+        .simulator
+        .as_ref()
+        .map(|s| SharedWorld::new(SimWorld::new(Arc::clone(system), s)));
+    let simulated = || {
+        sim.as_ref()
+            .context("the plan drives a part with the simulator but has no simulator")
+    };
     let mut bases: Vec<Box<dyn MobileBase>> = Vec::new();
-    for (j, b) in system.bases.iter().enumerate() {
-        match (robots[b.unit].as_mut().and_then(RosRobot::take_base), &sim) {
-            (Some(ros), _) => bases.push(Box::new(ros)),
-            (None, Some(w)) => bases.push(Box::new(w.base(j))),
-            (None, None) => bail!(
-                "{}: no back end (neither rosbridge nor the simulator)",
-                b.id
+    for (j, drive) in plan.bases.iter().enumerate() {
+        let base: Box<dyn MobileBase> = match drive {
+            Drive::Simulator => Box::new(simulated()?.base(j)),
+            Drive::Robot(r) => Box::new(
+                robots
+                    .get_mut(*r)
+                    .and_then(RosRobot::take_base)
+                    .context("the plan drives a base with a robot that has none")?,
             ),
-        }
+        };
+        bases.push(base);
     }
     let mut arms: Vec<Box<dyn Manipulator>> = Vec::new();
-    for (i, a) in system.arms.iter().enumerate() {
-        match (robots[a.unit].as_mut().and_then(RosRobot::take_arm), &sim) {
-            (Some(ros), _) => arms.push(Box::new(ros)),
-            (None, Some(w)) => arms.push(Box::new(w.arm(i))),
-            (None, None) => bail!(
-                "{}: no back end (neither rosbridge nor the simulator)",
-                a.id
+    for (i, drive) in plan.arms.iter().enumerate() {
+        let arm: Box<dyn Manipulator> = match drive {
+            Drive::Simulator => Box::new(simulated()?.arm(i)),
+            Drive::Robot(r) => Box::new(
+                robots
+                    .get_mut(*r)
+                    .and_then(RosRobot::take_arm)
+                    .context("the plan drives an arm with a robot that has none")?,
             ),
-        }
+        };
+        arms.push(arm);
     }
-    let poses: Box<dyn PoseSource> = match (config.localisation.source, &sim) {
-        (LocalisationSource::Simulator, Some(w)) => Box::new(w.mocap()),
-        (LocalisationSource::Simulator, None) => {
-            bail!("[localisation] source = \"simulator\" needs simulated units")
+    let poses: Box<dyn PoseSource> = match &plan.localisation {
+        LocalisationPlan::Simulator => Box::new(simulated()?.mocap()),
+        LocalisationPlan::Ros(per_base) => {
+            let sources = per_base
+                .iter()
+                .map(|r| robots.get(*r))
+                .collect::<Option<Vec<_>>>()
+                .context("the plan localises a base with a robot it does not start")?;
+            Box::new(RosPoses::new(&sources))
         }
-        (LocalisationSource::Ros, _) => Box::new(RosPoses::new(system, robots.iter().flatten())?),
-        (LocalisationSource::Natnet, _) => {
-            Box::new(NatNetPoses::start(handle, config, system, clock)?)
-        }
+        LocalisationPlan::NatNet(natnet) => Box::new(NatNetPoses::start(handle, natnet, clock)?),
     };
     let steppers: Vec<Box<dyn Steppable>> = sim
         .iter()

@@ -1,7 +1,7 @@
 //! The running console: config, back ends, control loop and web server, wired together.
 //!
-//! Lifecycle: [`Console::start`] loads nothing itself (it takes a validated config), builds the
-//! back ends, starts the control-loop thread and the HTTP/WebSocket server, and returns the
+//! Lifecycle: [`Console::start`] loads nothing itself (it takes a [`Plan`]), starts the
+//! back ends the plan names, starts the control-loop thread and the HTTP/WebSocket server, and returns the
 //! bound address and operator token; [`Console::shutdown`] stops the server, then the loop
 //! (which sends every base a zero velocity), then drops the back ends. [`serve`] is the
 //! binary's `serve` command around it.
@@ -12,7 +12,7 @@ pub mod desk;
 pub mod snapshot;
 
 use crate::backend::Clock;
-use crate::config::Config;
+use crate::config::{self, ConfigError, Plan};
 use crate::control::Controller;
 use crate::system::System;
 use anyhow::Context;
@@ -58,22 +58,18 @@ pub struct Console {
 }
 
 /// Loads a config file, or the built-in paper simulation for the default path when the file is
-/// missing. Returns the config, the system and where it came from.
-pub fn load_config(path: Option<&Path>) -> anyhow::Result<(Config, System, String)> {
+/// missing. Returns the plan and where it came from.
+pub fn load_config(path: Option<&Path>) -> Result<(Plan, String), ConfigError> {
     match path {
-        Some(p) => {
-            let (c, s) = System::load(p)?;
-            Ok((c, s, p.display().to_string()))
-        }
-        None if Path::new(DEFAULT_CONFIG).exists() => {
-            let p = Path::new(DEFAULT_CONFIG);
-            let (c, s) = System::load(p)?;
-            Ok((c, s, DEFAULT_CONFIG.to_string()))
-        }
-        None => {
-            let (c, s) = System::from_text(BUILTIN_CONFIG, Path::new("built-in sim-paper.toml"))?;
-            Ok((c, s, "built-in copy of config/sim-paper.toml".into()))
-        }
+        Some(p) => Ok((config::load(p)?, p.display().to_string())),
+        None if Path::new(DEFAULT_CONFIG).exists() => Ok((
+            config::load(Path::new(DEFAULT_CONFIG))?,
+            DEFAULT_CONFIG.to_string(),
+        )),
+        None => Ok((
+            config::from_text(BUILTIN_CONFIG, Path::new("built-in sim-paper.toml"))?,
+            "built-in copy of config/sim-paper.toml".into(),
+        )),
     }
 }
 
@@ -85,26 +81,21 @@ pub fn random_token() -> String {
 
 impl Console {
     /// Starts everything on the current tokio runtime.
-    pub async fn start(
-        config: Config,
-        system: System,
-        bind: &str,
-        token: String,
-    ) -> anyhow::Result<Console> {
+    pub async fn start(plan: Plan, bind: &str, token: String) -> anyhow::Result<Console> {
         if token.is_empty() || token.len() > 256 || !token.chars().all(|c| c.is_ascii_graphic()) {
             anyhow::bail!(
                 "the operator token must be 1 to 256 printable ASCII characters without spaces"
             );
         }
-        let system = Arc::new(system);
+        let system = Arc::new(plan.system.clone());
         let clock = Clock::start();
         let handle = tokio::runtime::Handle::current();
-        let backends = backends::build(&config, &system, &handle, clock)?;
-        let controller = Controller::new(Arc::clone(&system), config.control.clone())
-            .with_filter(config.localisation.filter.clone());
+        let backends = backends::start(&plan.backends, &system, &handle, clock)?;
+        let controller = Controller::new(Arc::clone(&system), plan.control.clone())
+            .with_filter(plan.filter.clone());
         let (desk, requests) = Desk::new(token.clone());
         let desk = Arc::new(desk);
-        let initial = initial_snapshot(&system, &config);
+        let initial = initial_snapshot(&system, &plan);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(initial));
         let control = control_loop::spawn(control_loop::LoopParts {
             controller,
@@ -112,7 +103,7 @@ impl Console {
             desk: Arc::clone(&desk),
             requests,
             clock,
-            rate_hz: config.control.rate_hz,
+            rate_hz: plan.control.rate_hz,
             snapshots: snap_tx,
         })
         .context("cannot start the control loop thread")?;
@@ -126,8 +117,8 @@ impl Console {
                 tracing::warn!("cannot set TCP_NODELAY on a connection: {e}");
             }
         });
-        let gamepad = crate::gamepad::spawn(&config.gamepad, Arc::clone(&desk), clock);
-        let app = crate::web::app(&config, Arc::clone(&system), desk, clock, snap_rx);
+        let gamepad = crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock);
+        let app = crate::web::app(&plan, Arc::clone(&system), desk, clock, snap_rx);
         let router = crate::web::router(app);
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
         let server = tokio::spawn(async move {
@@ -167,9 +158,9 @@ impl Console {
 }
 
 /// The snapshot served before the loop's first tick: one controller step with no feedback.
-fn initial_snapshot(system: &Arc<System>, config: &Config) -> Snapshot {
+fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
     let (n, m) = (system.n(), system.m());
-    let mut c = Controller::new(Arc::clone(system), config.control.clone());
+    let mut c = Controller::new(Arc::clone(system), plan.control.clone());
     let input = crate::control::TickInput {
         time: 0.0,
         operator: Default::default(),
@@ -279,8 +270,8 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .try_init();
     stop_on_panic();
-    let (config, system, source) = load_config(args.config.as_deref())?;
-    let bind = args.bind.unwrap_or_else(|| config.server.bind.clone());
+    let (plan, source) = load_config(args.config.as_deref())?;
+    let bind = args.bind.unwrap_or_else(|| plan.server.bind.clone());
     let token = args.operator_token.unwrap_or_else(random_token);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -290,11 +281,11 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     runtime.block_on(async move {
         tracing::info!(
             "system `{}` from {source}: {} arm(s), {} base(s)",
-            system.name,
-            system.n(),
-            system.m()
+            plan.system.name,
+            plan.system.n(),
+            plan.system.m()
         );
-        let console = Console::start(config, system, &bind, token).await?;
+        let console = Console::start(plan, &bind, token).await?;
         let addr = console.addr;
         println!("listening on http://{addr}");
         println!("operator: http://{addr}/?token={}", console.token);

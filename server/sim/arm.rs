@@ -1,6 +1,6 @@
 //! Simulated arms: the EE tracks its target with feed-forward and a lag, within speed and reach.
 
-use crate::config::SimArmConfig;
+use crate::config::SimArmSetup;
 use crate::geometry::Iso;
 use crate::system::Arm;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
@@ -21,25 +21,13 @@ pub struct SimArmState {
 impl SimArmState {
     /// An arm at its configured initial EE pose (default: ahead of the shoulder, 60 % of its
     /// reach out, at shoulder height, clamped into its reach).
-    pub fn new(arm: &Arm, sim: Option<&SimArmConfig>) -> Self {
-        let default = SimArmConfig::default();
-        let sim = sim.unwrap_or(&default);
-        let r = &arm.reach;
-        let mount_from_ee = sim
-            .initial_ee
-            .as_ref()
-            .and_then(|p| p.to_iso().ok())
-            .unwrap_or_else(|| {
-                let s = Vector3::from(r.shoulder);
-                let out = (0.6 * r.max_radius).max(r.min_radius + 0.01 * r.max_radius);
-                let p = r.clamp(&(s + Vector3::new(out, 0.0, 0.0)));
-                Iso::from_parts(Translation3::from(p), UnitQuaternion::identity())
-            });
+    pub fn new(setup: &SimArmSetup) -> Self {
+        let mount_from_ee = setup.mount_from_ee;
         SimArmState {
             mount_from_ee,
             target: None,
             target_rate: (Vector3::zeros(), Vector3::zeros()),
-            time_constant: sim.time_constant_s,
+            time_constant: setup.time_constant_s,
             speed_fraction: 1.0,
         }
     }

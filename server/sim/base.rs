@@ -1,8 +1,9 @@
 //! Simulated mobile bases: holonomic, skid-steer and legged.
 
-use crate::config::{BaseKind, SimBaseConfig};
+use crate::config::SimBaseSetup;
 use crate::geometry::{BaseVelocity, Iso, move_base};
 use crate::system::Base;
+use crate::system::BaseKind;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
@@ -30,12 +31,10 @@ pub struct SimBaseState {
 
 impl SimBaseState {
     /// A base at its configured initial pose with the defaults of its kind.
-    pub fn new(base: &Base, sim: Option<&SimBaseConfig>, rng: &mut ChaCha8Rng) -> Self {
+    pub fn new(base: &Base, setup: &SimBaseSetup, rng: &mut ChaCha8Rng) -> Self {
         let legged = base.kind == BaseKind::Legged;
-        let default = SimBaseConfig::default();
-        let sim = sim.unwrap_or(&default);
-        let world_from_base = sim.initial.to_iso().unwrap_or_else(|_| Iso::identity());
-        let model = sim.model(base.kind);
+        let world_from_base = setup.world_from_base;
+        let model = setup.model;
         SimBaseState {
             world_from_base,
             velocity: BaseVelocity::ZERO,

@@ -27,7 +27,7 @@ pub use arm::SimArmState;
 pub use base::SimBaseState;
 
 use crate::backend::{Backends, Link, Manipulator, MobileBase, PoseSource, Steppable};
-use crate::config::{Config, LocalisationSource};
+use crate::config::SimPlan;
 use crate::control::Stamped;
 use crate::control::object::{object_frame, pairwise};
 use crate::geometry::{BaseVelocity, Iso};
@@ -59,27 +59,17 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
-    /// A world at the initial poses of the config's `sim` sections.
-    pub fn new(system: Arc<System>, config: &Config) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(config.simulator.seed);
+    /// A world at the initial poses of the plan (the config's `sim` sections).
+    pub fn new(system: Arc<System>, plan: &SimPlan) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
         let bases = system
             .bases
             .iter()
-            .map(|b| {
-                let uc = &config.units[b.unit];
-                let bc = uc.base.as_ref();
-                SimBaseState::new(b, bc.map(|c| &c.sim), &mut rng)
-            })
+            .zip(&plan.bases)
+            .map(|(b, setup)| SimBaseState::new(b, setup, &mut rng))
             .collect();
-        let arms = system
-            .arms
-            .iter()
-            .map(|a| {
-                let ac = config.units[a.unit].arm.as_ref();
-                SimArmState::new(a, ac.map(|c| &c.sim))
-            })
-            .collect();
-        let mocap = MocapModel::new(&config.localisation.simulator, system.m());
+        let arms = plan.arms.iter().map(SimArmState::new).collect();
+        let mocap = MocapModel::new(&plan.mocap, system.m());
         SimWorld {
             system,
             time: 0.0,
@@ -374,13 +364,6 @@ impl Steppable for SimStepper {
     }
 }
 
-/// True when a config needs the simulator at all (some unit without rosbridge, or simulated
-/// localisation).
-pub fn needed(config: &Config) -> bool {
-    config.units.iter().any(|u| u.rosbridge.is_none())
-        || config.localisation.source == LocalisationSource::Simulator
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -418,9 +401,10 @@ reach = { shoulder = [0, 0, 0.1], max_radius = 0.8 }
 "#;
 
     fn world() -> (Arc<System>, SimWorld) {
-        let (config, system) = System::from_text(TEXT, Path::new("t.toml")).expect("valid");
-        let system = Arc::new(system);
-        let w = SimWorld::new(Arc::clone(&system), &config);
+        let plan = crate::config::from_text(TEXT, Path::new("t.toml")).expect("valid");
+        let system = Arc::new(plan.system);
+        let sim = plan.backends.simulator.expect("simulated");
+        let w = SimWorld::new(Arc::clone(&system), &sim);
         (system, w)
     }
 

@@ -13,7 +13,7 @@ pub mod session;
 
 use crate::backend::Clock;
 use crate::cli::ModesJson;
-use crate::config::Config;
+use crate::config::Plan;
 use crate::runtime::desk::Desk;
 use crate::runtime::snapshot::{Snapshot, system_json};
 use crate::system::System;
@@ -50,7 +50,7 @@ pub struct App {
 
 /// Builds the shared state and starts the broadcaster on the current runtime.
 pub fn app(
-    config: &Config,
+    config: &Plan,
     system: Arc<System>,
     desk: Arc<Desk>,
     clock: Clock,
@@ -80,7 +80,7 @@ pub fn app(
     app
 }
 
-fn hello_json(config: &Config, system: &System, modes: Option<&ModesJson>) -> serde_json::Value {
+fn hello_json(config: &Plan, system: &System, modes: Option<&ModesJson>) -> serde_json::Value {
     let c = &config.control;
     serde_json::json!({
         "type": "hello",
