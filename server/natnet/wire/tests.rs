@@ -1,7 +1,9 @@
 //! Unit tests of the NatNet parser against the real Motive captures in
 //! `tests/fixtures/natnet/` (expected values from its PROVENANCE.md and the format reference).
 
+use super::model_defs::implausibility;
 use super::*;
+use std::net::Ipv4Addr;
 use std::path::PathBuf;
 
 /// Reads a fixture; a missing file fails the test (the copies live in the repository).
