@@ -1,0 +1,142 @@
+//! [`Connection`], the control loop's end of a connection: it starts the task, hands it the
+//! latest commands, reads the shared state and shuts the task down (also when dropped).
+
+use super::command::Cmd;
+use super::state::lock;
+use super::task::Task;
+use super::{Feed, Spec, State};
+use crate::backend::{Clock, Link, Odometry};
+use crate::control::Stamped;
+use crate::geometry::{BaseVelocity, Iso};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+use tokio::sync::watch;
+
+/// The control loop's end of a connection. Dropping it shuts the task down.
+#[derive(Debug)]
+pub struct Connection {
+    /// What it serves.
+    pub spec: Arc<Spec>,
+    /// The shared clock.
+    pub clock: Clock,
+    state: Arc<Mutex<State>>,
+    base_tx: watch::Sender<Option<Cmd<BaseVelocity>>>,
+    arm_tx: watch::Sender<Option<Cmd<Iso>>>,
+    shutdown_tx: watch::Sender<bool>,
+    done_rx: Mutex<mpsc::Receiver<()>>,
+}
+
+impl Connection {
+    /// Spawns the connection task on `handle` and returns its control end.
+    pub fn start(handle: &tokio::runtime::Handle, clock: Clock, spec: Spec) -> Connection {
+        let spec = Arc::new(spec);
+        let state = Arc::new(Mutex::new(State::default()));
+        let (base_tx, base_rx) = watch::channel(None);
+        let (arm_tx, arm_rx) = watch::channel(None);
+        let (shutdown_tx, shutdown_rx) = watch::channel(false);
+        let (done_tx, done_rx) = mpsc::channel();
+        let task = Task {
+            spec: Arc::clone(&spec),
+            clock,
+            state: Arc::clone(&state),
+            base_rx,
+            arm_rx,
+            shutdown_rx,
+            _done: done_tx,
+        };
+        handle.spawn(task.run());
+        Connection {
+            spec,
+            clock,
+            state,
+            base_tx,
+            arm_tx,
+            shutdown_tx,
+            done_rx: Mutex::new(done_rx),
+        }
+    }
+
+    /// Hands the latest base velocity to the task (never blocks on the network).
+    pub fn set_velocity(&self, velocity: BaseVelocity) {
+        self.base_tx.send_replace(Some(Cmd {
+            value: velocity,
+            stamp: self.clock.now(),
+            closing: false,
+        }));
+    }
+
+    /// Hands the latest EE target to the task.
+    pub fn set_target(&self, mount_from_ee: Iso) {
+        self.arm_tx.send_replace(Some(Cmd {
+            value: mount_from_ee,
+            stamp: self.clock.now(),
+            closing: false,
+        }));
+    }
+
+    /// The base half is gone: send one zero Twist and publish no more base commands.
+    pub fn release_base(&self) {
+        self.base_tx.send_replace(Some(Cmd {
+            value: BaseVelocity::ZERO,
+            stamp: self.clock.now(),
+            closing: true,
+        }));
+    }
+
+    /// The arm half is gone: publish no more EE targets (the arm holds its last one).
+    pub fn release_arm(&self) {
+        self.arm_tx.send_modify(|slot| {
+            if let Some(cmd) = slot {
+                cmd.closing = true;
+            }
+        });
+    }
+
+    /// A copy of the shared state.
+    pub fn state(&self) -> State {
+        lock(&self.state).clone()
+    }
+
+    /// The link at `now`, depending on `need` (see [`State::link`]).
+    pub fn link(&self, need: Option<Feed>, now: f64) -> Link {
+        lock(&self.state).link(&self.spec, need, now)
+    }
+
+    /// Latest EE pose.
+    pub fn ee_pose(&self) -> Option<Stamped> {
+        lock(&self.state).ee.latest
+    }
+
+    /// Latest odometry.
+    pub fn odometry(&self) -> Option<Odometry> {
+        lock(&self.state).odom.latest
+    }
+
+    /// Latest localisation pose.
+    pub fn pose(&self) -> Option<Stamped> {
+        lock(&self.state).pose.latest
+    }
+
+    /// Asks the task to stop (zero Twist, unadvertise, close) without waiting.
+    pub fn shutdown(&self) {
+        self.shutdown_tx.send_replace(true);
+    }
+
+    /// Asks the task to stop and waits up to `limit` for it to finish; true when it did.
+    /// Blocks the calling thread: call it from the control thread, not from async code.
+    pub fn close(&self, limit: Duration) -> bool {
+        self.shutdown();
+        let rx = self.done_rx.lock().unwrap_or_else(PoisonError::into_inner);
+        matches!(
+            rx.recv_timeout(limit),
+            Err(mpsc::RecvTimeoutError::Disconnected)
+        )
+    }
+}
+
+impl Drop for Connection {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}

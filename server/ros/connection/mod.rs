@@ -1,0 +1,42 @@
+//! One robot's rosbridge connection: a background task that keeps one WebSocket to the robot's
+//! bridge open, and the shared state through which the control loop talks to it.
+//!
+//! The task connects (TCP_NODELAY set), advertises the command topics, subscribes to the
+//! feedback topics, then publishes the latest command at the publish rate and records the
+//! feedback it receives, stamped with the shared [`Clock`] at receipt. On any failure it waits
+//! (exponential backoff) and does it all again. Commands reach it through [`watch`] slots that
+//! hold only the latest value: nothing is queued, so nothing stale is sent after a reconnect —
+//! a command set before the current session started is never published, and a command older
+//! than the stale limit (the loop stopped calling) is replaced by one stop (zero Twist for a
+//! base; nothing for an arm, which holds its last target). On shutdown it sends a zero Twist if
+//! connected, unadvertises, unsubscribes and closes.
+//!
+//! A ROS 1 bridge reports no errors on the wire, so the link's health is judged from what
+//! arrives: see [`State::link`].
+//!
+//! The parts: `spec` (what a connection serves, and the ops it sends), `command` (the
+//! latest-only command slots and when a command is due), `state` (the shared state and the
+//! link's health), `control_end` ([`Connection`], the control loop's end), `task` (the
+//! background task: connect, announce, serve, reconnect, shut down), `incoming` (what the
+//! bridge sends, into the shared state) and `websocket` (dialling and sending with deadlines).
+//!
+//! [`Clock`]: crate::backend::Clock
+//! [`watch`]: tokio::sync::watch
+
+mod command;
+mod control_end;
+mod incoming;
+mod spec;
+mod state;
+mod task;
+mod websocket;
+
+pub use control_end::Connection;
+pub use spec::{Feed, Spec};
+pub use state::{FeedState, Phase, State};
+
+/// The [`Link::kind`](crate::backend::Link::kind) of every rosbridge link.
+pub const KIND: &str = "rosbridge";
+
+#[cfg(test)]
+mod tests;

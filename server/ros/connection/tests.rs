@@ -1,0 +1,208 @@
+//! Unit tests of the connection's pure parts: command staleness, the announced ops, the link's
+//! details and the stale limit.
+
+use super::command::{Cmd, Outlet, due};
+use super::spec::STALE_MIN_S;
+use super::{Feed, Phase, Spec, State};
+use crate::control::Stamped;
+use crate::geometry::Iso;
+use crate::ros::{RobotParts, RosbridgeConfig};
+
+fn spec() -> Spec {
+    let config: RosbridgeConfig = toml::from_str(
+        r#"
+url = "ws://10.0.0.5:9090"
+ros_version = 2
+cmd_vel_topic = "/cmd_vel"
+ee_target_topic = "/ee_target"
+ee_pose_topic = "/ee_pose"
+odom_topic = "/odom"
+throttle_ms = 20
+feedback_timeout_s = 0.5
+"#,
+    )
+    .expect("valid section");
+    Spec::new(
+        "husky",
+        RobotParts {
+            base: true,
+            arm: true,
+        },
+        &config,
+        100.0,
+    )
+}
+
+fn cmd(value: f64, stamp: f64) -> Option<Cmd<f64>> {
+    Some(Cmd {
+        value,
+        stamp,
+        closing: false,
+    })
+}
+
+#[test]
+fn fresh_commands_only_and_one_stop_when_stale() {
+    let mut o = Outlet::default();
+    let stop = Some(0.0);
+    // Nothing set yet, or set before this session: nothing is sent.
+    assert_eq!(due(None, 10.0, 10.5, 0.25, stop, &mut o), None);
+    assert_eq!(due(cmd(1.0, 9.9), 10.0, 10.05, 0.25, stop, &mut o), None);
+    // Fresh: sent as it is, every tick.
+    assert_eq!(
+        due(cmd(1.0, 10.1), 10.0, 10.2, 0.25, stop, &mut o),
+        Some(1.0)
+    );
+    assert_eq!(
+        due(cmd(1.0, 10.1), 10.0, 10.3, 0.25, stop, &mut o),
+        Some(1.0)
+    );
+    // Stale: one stop, then silence.
+    assert_eq!(
+        due(cmd(1.0, 10.1), 10.0, 10.5, 0.25, stop, &mut o),
+        Some(0.0)
+    );
+    assert_eq!(due(cmd(1.0, 10.1), 10.0, 10.6, 0.25, stop, &mut o), None);
+    // An arm has no stop: silence.
+    let mut a = Outlet::default();
+    assert_eq!(due(cmd(1.0, 10.1), 10.0, 10.6, 0.25, None, &mut a), None);
+    // Fresh again: sent again.
+    assert_eq!(
+        due(cmd(2.0, 10.7), 10.0, 10.7, 0.25, stop, &mut o),
+        Some(2.0)
+    );
+    // Closing: one stop, even from before the session, then nothing ever.
+    let closing = Some(Cmd {
+        value: 3.0,
+        stamp: 1.0,
+        closing: true,
+    });
+    let mut c = Outlet::default();
+    assert_eq!(due(closing, 10.0, 10.8, 0.25, stop, &mut c), Some(0.0));
+    assert_eq!(due(closing, 10.0, 10.9, 0.25, stop, &mut c), None);
+    assert_eq!(due(cmd(4.0, 11.0), 10.0, 11.0, 0.25, stop, &mut c), None);
+}
+
+#[test]
+fn announce_advertises_then_subscribes() {
+    let s = spec();
+    let ops = s.announce_ops();
+    let summary: Vec<(String, String, String)> = ops
+        .iter()
+        .map(|o| {
+            (
+                o["op"].as_str().unwrap_or_default().to_string(),
+                o["topic"].as_str().unwrap_or_default().to_string(),
+                o["type"].as_str().unwrap_or_default().to_string(),
+            )
+        })
+        .collect();
+    let expect = [
+        ("advertise", "/cmd_vel", "geometry_msgs/msg/Twist"),
+        ("advertise", "/ee_target", "geometry_msgs/msg/PoseStamped"),
+        ("subscribe", "/ee_pose", "geometry_msgs/msg/PoseStamped"),
+        ("subscribe", "/odom", "nav_msgs/msg/Odometry"),
+    ];
+    assert_eq!(summary.len(), expect.len());
+    for (got, want) in summary.iter().zip(expect) {
+        assert_eq!((got.0.as_str(), got.1.as_str(), got.2.as_str()), want);
+    }
+    assert!(
+        ops.iter()
+            .all(|o| o["id"].as_str().is_some_and(|i| i.contains("husky")))
+    );
+    assert_eq!(ops[2]["throttle_rate"], 20);
+    assert_eq!(ops[2]["queue_length"], 1);
+    let target = s.target_op(&Iso::identity()).expect("arm");
+    assert_eq!(target["msg"]["header"]["frame_id"], "husky_arm_mount");
+    assert!(target["msg"]["header"]["stamp"]["nanosec"].is_u64());
+}
+
+#[test]
+fn link_details() {
+    let s = spec();
+    let mut st = State::default();
+    let ee = Some(Feed::EePose);
+    assert_eq!(
+        st.link(&s, ee, 0.0).detail,
+        "connecting to ws://10.0.0.5:9090"
+    );
+    st.phase = Phase::Retrying {
+        at: 3.0,
+        error: "connection refused".into(),
+    };
+    let l = st.link(&s, ee, 1.0);
+    assert!(!l.up);
+    assert_eq!(l.detail, "reconnecting in 2.0 s: connection refused");
+    st.phase = Phase::Connected { since: 10.0 };
+    // Connected, no feedback yet: down, waiting; the connection alone is up.
+    let l = st.link(&s, ee, 10.2);
+    assert!(
+        !l.up && l.detail.contains("waiting for EE pose on /ee_pose"),
+        "{l:?}"
+    );
+    assert!(st.link(&s, None, 10.2).up);
+    let l = st.link(&s, ee, 10.8);
+    assert_eq!(l.detail, "no EE pose on /ee_pose for 0.8 s");
+    // Feedback from before the session does not count.
+    st.ee.accept(
+        Stamped {
+            pose: Iso::identity(),
+            stamp: 9.0,
+        },
+        9.0,
+    );
+    assert!(!st.link(&s, ee, 10.1).up);
+    st.ee.accept(
+        Stamped {
+            pose: Iso::identity(),
+            stamp: 10.9,
+        },
+        10.9,
+    );
+    let l = st.link(&s, ee, 11.0);
+    assert_eq!(
+        (l.up, l.detail.as_str()),
+        (true, "connected to ws://10.0.0.5:9090")
+    );
+    assert_eq!(l.kind, "rosbridge");
+    let l = st.link(&s, ee, 11.7);
+    assert_eq!(
+        (l.up, l.detail.as_str()),
+        (false, "no EE pose on /ee_pose for 0.8 s")
+    );
+    assert!(st.ee.reject("zero quaternion".into(), 11.2));
+    assert!(
+        !st.ee.reject("zero quaternion".into(), 11.3),
+        "same reason logs once"
+    );
+    let l = st.link(&s, ee, 11.7);
+    assert!(
+        l.detail
+            .ends_with("(last message rejected: zero quaternion)"),
+        "{l:?}"
+    );
+    st.bridge_status = Some((11.5, "error: unknown topic".into()));
+    let l = st.link(&s, ee, 11.7);
+    assert!(
+        l.detail.ends_with("(bridge: error: unknown topic)"),
+        "{l:?}"
+    );
+    // A base with odometry depends on it.
+    assert!(!st.link(&s, Some(Feed::Odometry), 11.0).up);
+    st.phase = Phase::Closed;
+    assert_eq!(st.link(&s, None, 12.0).detail, "closed");
+}
+
+#[test]
+fn stale_limit_follows_publish_rate() {
+    let config: RosbridgeConfig =
+        toml::from_str("url = \"ws://h:1\"\nros_version = 1\ncmd_vel_topic = \"/c\"")
+            .expect("valid");
+    let parts = RobotParts {
+        base: true,
+        arm: false,
+    };
+    assert_eq!(Spec::new("u", parts, &config, 250.0).stale_s, STALE_MIN_S);
+    assert!((Spec::new("u", parts, &config, 2.0).stale_s - 1.5).abs() < 1e-12);
+}
