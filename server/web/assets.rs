@@ -1,7 +1,8 @@
 //! The web UI's static files, embedded in the binary at build time (release) so the one binary
 //! runs anywhere, including on an offline lab network: our own `web/static/`, and the three.js
-//! files the UI imports (from `web/node_modules/three`, installed from the npm lock file by the
-//! build script).
+//! files the UI imports, vendored in `web/vendor/three/` (version, source and SHA-256 of each in
+//! its README.md and SHA256SUMS; `web/vendor/update-three.sh VERSION` replaces them), so building
+//! needs neither Node.js nor a network.
 
 use axum::extract::Path;
 use axum::http::{StatusCode, header};
@@ -13,7 +14,7 @@ use rust_embed::RustEmbed;
 struct Static;
 
 #[derive(RustEmbed)]
-#[folder = "web/node_modules/three/"]
+#[folder = "web/vendor/three/"]
 #[include = "build/three.module.js"]
 #[include = "build/three.core.js"]
 #[include = "examples/jsm/controls/OrbitControls.js"]
@@ -47,5 +48,50 @@ pub async fn file(Path(path): Path<String>) -> Response {
     match path.strip_prefix("vendor/three/") {
         Some(rest) => serve(Three::get(rest), &path),
         None => serve(Static::get(&path), &path),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Three;
+    use std::collections::BTreeSet;
+
+    /// Every vendored three.js file, as the server embeds it, still has the SHA-256 recorded in
+    /// `web/vendor/three/SHA256SUMS`, and every file served under `/vendor/three/` is recorded:
+    /// an accidental edit, or a file changed without `update-three.sh`, fails CI.
+    #[test]
+    fn vendored_three_matches_its_checksums() {
+        let sums_path = concat!(env!("CARGO_MANIFEST_DIR"), "/web/vendor/three/SHA256SUMS");
+        let sums = std::fs::read_to_string(sums_path).expect("read web/vendor/three/SHA256SUMS");
+        let mut recorded = BTreeSet::new();
+        let mut wrong = Vec::new();
+        for line in sums.lines().filter(|l| !l.trim().is_empty()) {
+            let (want, path) = line
+                .split_once("  ")
+                .unwrap_or_else(|| panic!("not a `sha256sum` line in SHA256SUMS: {line:?}"));
+            let file = Three::get(path)
+                .unwrap_or_else(|| panic!("SHA256SUMS lists {path}, which is not embedded"));
+            let got: String = file
+                .metadata
+                .sha256_hash()
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
+            if got != want {
+                wrong.push(format!("{path}: recorded {want}, found {got}"));
+            }
+            recorded.insert(path.to_string());
+        }
+        assert!(
+            wrong.is_empty(),
+            "vendored three.js files differ from web/vendor/three/SHA256SUMS (re-vendor with \
+             `web/vendor/update-three.sh VERSION` instead of editing them):\n{}",
+            wrong.join("\n")
+        );
+        let embedded: BTreeSet<String> = Three::iter().map(|p| p.into_owned()).collect();
+        assert_eq!(
+            embedded, recorded,
+            "the files embedded from web/vendor/three/ and those in its SHA256SUMS differ"
+        );
     }
 }
