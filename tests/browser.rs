@@ -1,8 +1,9 @@
 //! The web console in a real browser: starts the real `coop-teleop` binary on a free port and
 //! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir>` (headless Chromium through
 //! playwright-core), which loads the operator and observer pages and checks them end to end.
-//! Needs Node.js, `web/node_modules` (the build script runs `npm ci`) and Chromium (`CHROMIUM`
-//! or `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
+//! Needs Node.js 20+ with npm (the preflight runs `npm ci` in `web/` when playwright-core is
+//! missing or older than `web/package-lock.json`) and Chromium (`CHROMIUM` or
+//! `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
 //! The operator view's screenshot is kept as `tests/artifacts/operator-view.png`.
 
 mod common;
@@ -36,14 +37,46 @@ fn node_ok(root: &Path) {
     let version = Command::new("node").arg("--version").output();
     assert!(
         version.as_ref().is_ok_and(|o| o.status.success()),
-        "Node.js (`node`) is needed to drive the browser test: install Node.js 18 or newer"
+        "Node.js (`node`) is needed to drive the browser test: install Node.js 20 or newer with \
+         npm (Debian/Ubuntu: `sudo apt-get install nodejs npm`)"
     );
-    assert!(
-        root.join("web/node_modules/playwright-core/package.json")
-            .exists(),
-        "web/node_modules/playwright-core is missing: run `npm ci` in web/ (the build script \
-         does this when npm is available)"
-    );
+    npm_ci_if_stale(&root.join("web"));
+}
+
+/// Installs the browser test's driver (playwright-core, the only npm package) from
+/// `web/package-lock.json` with `npm ci` when it is missing or the lock file changed since the
+/// last install (npm writes `node_modules/.package-lock.json` on every install). Needs npm and
+/// the npm registry (or an npm cache) then; building and running the console never do.
+fn npm_ci_if_stale(web: &Path) {
+    let marker = web.join("node_modules/playwright-core/package.json");
+    let modified = |p: &Path| p.metadata().and_then(|m| m.modified()).ok();
+    let installed = modified(&web.join("node_modules/.package-lock.json"));
+    let lock = modified(&web.join("package-lock.json"));
+    let stale = !marker.exists()
+        || installed.is_none()
+        || matches!((installed, lock), (Some(i), Some(l)) if i < l);
+    if !stale {
+        return;
+    }
+    let npm = if cfg!(windows) { "npm.cmd" } else { "npm" };
+    let output = Command::new(npm)
+        .args(["ci", "--no-audit", "--no-fund", "--loglevel=error"])
+        .current_dir(web)
+        .output();
+    match output {
+        Ok(o) if o.status.success() && marker.exists() => {}
+        Ok(o) => panic!(
+            "`npm ci` in web/ failed ({}): the browser test needs playwright-core from \
+             web/package-lock.json; check access to the npm registry, then rerun.\n{}{}",
+            o.status,
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        Err(e) => panic!(
+            "cannot run `npm` ({e}): the browser test installs playwright-core with it. Install \
+             Node.js 20+ with npm (Debian/Ubuntu: `sudo apt-get install nodejs npm`)"
+        ),
+    }
 }
 
 #[test]
