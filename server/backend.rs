@@ -49,7 +49,7 @@ impl Clock {
 }
 
 /// State of a robot or localisation connection, for the UI and the safety layer.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct Link {
     /// True when commands get through and feedback is fresh.
     pub up: bool,

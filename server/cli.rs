@@ -2,13 +2,10 @@
 //! argument parsing so they can be tested.
 
 use crate::config::{Drive, LocalisationPlan, Plan, Transport};
-use crate::modes::{self, GroupCount, ModeError, describe, iter_modes};
+use crate::modes::{self, describe, iter_modes};
+use crate::protocol::hello::{MAX_LISTED_MODES, ModesJson, mode_list};
 use crate::system::System;
-use serde::Serialize;
 use std::fmt::Write;
-
-/// Most modes `--list` prints.
-pub const MAX_LISTED_MODES: u128 = 4096;
 
 /// The `modes` report: counts per group and total; with `list`, every mode (refused politely
 /// beyond [`MAX_LISTED_MODES`]). Parts of a `--arms/--bases` system are named by
@@ -60,61 +57,6 @@ pub fn modes_report(system: &System, json: bool, list: bool) -> Result<String, S
         }
     }
     Ok(out)
-}
-
-/// The JSON of `modes --json` (and of `GET /api/modes`): exact integers, keys in this order.
-#[derive(Debug, Serialize)]
-pub struct ModesJson {
-    /// `n`.
-    pub arms: u32,
-    /// `m`.
-    pub bases: u32,
-    /// Equation (1).
-    pub total: u128,
-    /// Each existing group.
-    pub groups: Vec<GroupCount>,
-    /// Every mode, for small systems when asked.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub modes: Option<Vec<ModeEntry>>,
-}
-
-/// One mode in a list.
-#[derive(Debug, Serialize)]
-pub struct ModeEntry {
-    /// Group number.
-    pub group: u8,
-    /// Group name.
-    pub name: &'static str,
-    /// Target part ids.
-    pub targets: Vec<String>,
-}
-
-/// The modes JSON of a system, with the list of modes when it has at most
-/// [`MAX_LISTED_MODES`] and `list` is asked.
-pub fn modes_json(system: &System, list: bool) -> Result<ModesJson, ModeError> {
-    let counts = modes::counts(system.n() as u64, system.m() as u64)?;
-    let small = counts.total <= MAX_LISTED_MODES;
-    Ok(ModesJson {
-        arms: counts.arms,
-        bases: counts.bases,
-        total: counts.total,
-        groups: counts.groups,
-        modes: (list && small).then(|| mode_list(system)),
-    })
-}
-
-/// Every mode of a (small) system: group, name and targets, in the fixed order.
-pub fn mode_list(system: &System) -> Vec<ModeEntry> {
-    iter_modes(system.n(), system.m())
-        .map(|mode| {
-            let d = describe(system, &mode);
-            ModeEntry {
-                group: d.group,
-                name: d.name,
-                targets: d.targets,
-            }
-        })
-        .collect()
 }
 
 /// A system of `n` arms and `m` bases for the `modes` command: units `r1`, `r2`, …; the first

@@ -240,7 +240,9 @@ impl Twist {
 }
 
 /// Which axes a rotation rate is expressed in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AxesFrame {
     /// The moved frame's own axes (the object's axes for the object).

@@ -82,6 +82,153 @@ impl Group {
     }
 }
 
+/// What a group's targets are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetKind {
+    /// One arm or one base (group 1).
+    Part,
+    /// One base (groups 2 and 3).
+    Base,
+    /// A set of at least two arms (group 4).
+    Arms,
+    /// A set of at least two bases, the first of which leads (groups 5 and 6).
+    Bases,
+}
+
+/// Whether a group moves bases.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum BasesMove {
+    /// No base moves (group 4).
+    No,
+    /// The target moves, and it may be a base (group 1).
+    IfTargeted,
+    /// The targeted base or bases move (groups 2, 3, 5, 6).
+    Yes,
+}
+
+/// What the held object does in a group.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectMotion {
+    /// No object is held (group 1: parts move on their own).
+    None,
+    /// The object stays where it is in the world; the arms move about it (groups 2, 6).
+    Fixed,
+    /// The object moves with the bases (groups 3, 5).
+    Carried,
+    /// The operator's command moves the object (group 4).
+    Commanded,
+}
+
+/// What the operator's six axes command in a group.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Stick {
+    /// The target: an arm's end-effector twist (mount frame), or a base's velocity (group 1).
+    Target,
+    /// The (leading) base's velocity: forward, lateral, yaw (groups 2, 3, 5, 6).
+    BaseVelocity,
+    /// The object's twist (group 4; axes as `options` chose).
+    ObjectTwist,
+}
+
+/// The rules of a group, for a system of `n` arms and `m` bases: what the console does in it,
+/// published in `hello` so a client never re-derives them from group numbers.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct GroupTraits {
+    /// What its targets are.
+    pub targets: TargetKind,
+    /// Fewest targets a mode of the group has.
+    pub min_targets: usize,
+    /// Most targets (0 when the group does not exist in the system).
+    pub max_targets: usize,
+    /// The first target leads and the others follow it.
+    pub leader: bool,
+    /// Whether bases move.
+    pub moves_bases: BasesMove,
+    /// The grasping arms hold one rigid object (groups 2 to 6).
+    pub cooperative: bool,
+    /// What the object does.
+    pub object: ObjectMotion,
+    /// What the six axes command.
+    pub stick: Stick,
+}
+
+impl Group {
+    /// The group's rules in a system of `n` arms and `m` bases.
+    pub fn traits(self, n: usize, m: usize) -> GroupTraits {
+        let (targets, min, max, leader, moves_bases, object, stick) = match self {
+            Group::Individual => (
+                TargetKind::Part,
+                1,
+                1,
+                false,
+                BasesMove::IfTargeted,
+                ObjectMotion::None,
+                Stick::Target,
+            ),
+            Group::BaseObjectFixed => (
+                TargetKind::Base,
+                1,
+                1,
+                false,
+                BasesMove::Yes,
+                ObjectMotion::Fixed,
+                Stick::BaseVelocity,
+            ),
+            Group::BaseCarriesObject => (
+                TargetKind::Base,
+                1,
+                1,
+                false,
+                BasesMove::Yes,
+                ObjectMotion::Carried,
+                Stick::BaseVelocity,
+            ),
+            Group::Cooperative => (
+                TargetKind::Arms,
+                2,
+                n,
+                false,
+                BasesMove::No,
+                ObjectMotion::Commanded,
+                Stick::ObjectTwist,
+            ),
+            Group::BasesCarryObject => (
+                TargetKind::Bases,
+                2,
+                m,
+                true,
+                BasesMove::Yes,
+                ObjectMotion::Carried,
+                Stick::BaseVelocity,
+            ),
+            Group::BasesObjectFixed => (
+                TargetKind::Bases,
+                2,
+                m,
+                true,
+                BasesMove::Yes,
+                ObjectMotion::Fixed,
+                Stick::BaseVelocity,
+            ),
+        };
+        let exists = self.count(n as u32, m as u32) > 0;
+        GroupTraits {
+            targets,
+            min_targets: min,
+            max_targets: if exists { max } else { 0 },
+            leader,
+            moves_bases,
+            cooperative: self.cooperative(),
+            object,
+            stick,
+        }
+    }
+}
+
 /// `2^k - k - 1`: the number of subsets of at least two of `k` things.
 fn subsets_of_two_or_more(k: u32) -> u128 {
     (1u128 << k) - u128::from(k) - 1
@@ -145,7 +292,7 @@ pub struct ModeCounts {
 }
 
 /// Count of one group.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct GroupCount {
     /// Paper's number.
     pub group: u8,

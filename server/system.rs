@@ -13,7 +13,9 @@ use serde::{Deserialize, Serialize};
 pub const MAX_PARTS: usize = 64;
 
 /// Kind of mobile base: what motions it can make and how the simulator models it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum BaseKind {
     /// Moves in any planar direction (e.g. Clearpath Dingo-O).
@@ -75,7 +77,7 @@ pub enum Mount {
 }
 
 /// Reach model in the mount frame: a spherical shell about the shoulder cut by a height range.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, schemars::JsonSchema)]
 pub struct Reach {
     /// Shoulder point, mount frame.
     pub shoulder: [f64; 3],

@@ -89,7 +89,7 @@ impl Default for ControlConfig {
 
 /// Speeds at full stick deflection (`[control.speeds]`); each axis of the command in [-1, 1]
 /// multiplies one of these.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedConfig {
     /// Group 1, end-effector translation, m/s. Default 0.10.
@@ -120,7 +120,9 @@ impl Default for SpeedConfig {
 }
 
 /// Which law drives follower bases.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum FollowerLaw {
     /// Feed-forward of the leader's rigid-body velocity plus PI feedback on the measured pose

@@ -11,7 +11,7 @@ use crate::system::Part;
 use serde::Serialize;
 
 /// What kind of limit acted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LimitKind {
     /// An arm target would leave (or is outside) the arm's reach; margin in metres to the
@@ -43,6 +43,19 @@ pub enum LimitKind {
 }
 
 impl LimitKind {
+    /// Every kind, in the order `hello.control.limits` lists them.
+    pub const ALL: [LimitKind; 9] = [
+        LimitKind::Reach,
+        LimitKind::Speed,
+        LimitKind::AngularSpeed,
+        LimitKind::BaseVelocity,
+        LimitKind::BaseAccel,
+        LimitKind::FollowerSpeed,
+        LimitKind::FollowerAccel,
+        LimitKind::ArmLag,
+        LimitKind::FollowerSideways,
+    ];
+
     /// The unit of the margin: "m", "m/s", "rad/s" or "fraction" (of the limit).
     pub fn unit(self) -> &'static str {
         match self {

@@ -160,7 +160,8 @@ pub enum Freeze {
 }
 
 /// How strained the held object is, measured from EE feedback.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
 pub enum StrainLevel {
     /// Below `[control.strain] warn_m`.
     #[default]

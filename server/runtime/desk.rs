@@ -8,8 +8,10 @@
 
 use crate::control::safety::{OperatorCommand, OperatorInput};
 use crate::control::{Event, EventError};
-use crate::protocol::{InputSource, ProtocolError};
-use serde::Serialize;
+use crate::protocol::state::OperatorInfo;
+use crate::protocol::{
+    Command, InputSource, ProtocolError, Role, RoleName, RoleReason, ServerMessage,
+};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use tokio::sync::{mpsc, oneshot};
@@ -25,45 +27,11 @@ pub struct Request {
     pub reply: oneshot::Sender<Result<(), EventError>>,
 }
 
-/// A browser's `command` message.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BrowserCommand {
-    /// Client sequence number (strictly increasing on a connection).
-    pub seq: u64,
-    /// `[x, y, z, roll, pitch, yaw]`, each in [-1, 1].
-    pub axes: [f64; 6],
-    /// Deadman held.
-    pub deadman: bool,
-    /// When the client sent it, on the client's clock (seconds), if it says.
-    pub sent: Option<f64>,
-}
-
 /// The session id of the server machine's gamepad (connections start at 1).
 pub const GAMEPAD_SESSION: u64 = 0;
 
 /// Capacity of the request queue; beyond it requests are refused with `busy`.
 pub const REQUEST_QUEUE: usize = 64;
-
-/// What the stream says about the operator.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct OperatorInfo {
-    /// An operator is connected.
-    pub connected: bool,
-    /// Their session id.
-    pub session: Option<u64>,
-    /// Sequence number of the latest command of the active source.
-    pub command_seq: Option<u64>,
-    /// Control tick at which that command arrived.
-    pub command_tick: Option<u64>,
-    /// Control tick at which the operator last connected, left or changed.
-    pub changed_tick: u64,
-    /// The active input source.
-    pub source: InputSource,
-    /// A gamepad is plugged into the server machine.
-    pub server_gamepad: bool,
-    /// That gamepad's speed scale (0.1 to 1, changed with its D-pad), when it is plugged in.
-    pub server_gamepad_scale: Option<f64>,
-}
 
 #[derive(Debug, Default)]
 struct State {
@@ -208,12 +176,13 @@ impl Desk {
             if !takeover {
                 return Err(ClaimError::Busy);
             }
-            let msg = serde_json::json!({
-                "type": "role", "role": "observer", "reason": "taken_over",
-                "message": "another operator took over; you are now an observer"
+            let msg = ServerMessage::Role(Role {
+                role: RoleName::Observer,
+                reason: RoleReason::TakenOver,
+                message: Some("another operator took over; you are now an observer".into()),
             });
             // If their queue is full they will still see the role in the next state.
-            let _ = old_notify.try_send(msg.to_string());
+            let _ = old_notify.try_send(msg.to_json());
         }
         st.operator = Some((session, notify));
         st.browser = None;
@@ -246,7 +215,7 @@ impl Desk {
     pub fn browser_command(
         &self,
         session: u64,
-        command: BrowserCommand,
+        command: &Command,
         now: f64,
     ) -> Result<(), ProtocolError> {
         let mut st = self.state();
@@ -273,7 +242,7 @@ impl Desk {
                 ),
             ));
         }
-        let received = st.clock.sent_at(command.sent, now);
+        let received = st.clock.sent_at(command.t, now);
         let tick = self.tick();
         st.browser = Some((
             OperatorCommand {
@@ -481,11 +450,11 @@ mod tests {
         assert_eq!(
             desk.browser_command(
                 2,
-                BrowserCommand {
+                &Command {
                     seq: 1,
                     axes: [0.0; 6],
                     deadman: true,
-                    sent: None
+                    t: None,
                 },
                 0.0
             )
@@ -497,11 +466,11 @@ mod tests {
         assert!(!desk.is_operator(1) && desk.is_operator(2));
         desk.browser_command(
             2,
-            BrowserCommand {
+            &Command {
                 seq: 7,
                 axes: [0.1; 6],
                 deadman: true,
-                sent: None,
+                t: None,
             },
             1.0,
         )
@@ -514,12 +483,12 @@ mod tests {
         assert!(!info.connected && input.session.is_none() && input.command.is_none());
     }
 
-    fn command(seq: u64, deadman: bool, sent: Option<f64>) -> BrowserCommand {
-        BrowserCommand {
+    fn command(seq: u64, deadman: bool, sent: Option<f64>) -> Command {
+        Command {
             seq,
             axes: [0.2; 6],
             deadman,
-            sent,
+            t: sent,
         }
     }
 
@@ -528,18 +497,18 @@ mod tests {
         let (desk, _rx) = Desk::new("t".into());
         let (tx, _r) = mpsc::channel(4);
         desk.claim(1, "t", false, tx).expect("claim");
-        desk.browser_command(1, command(5, true, None), 0.0)
+        desk.browser_command(1, &command(5, true, None), 0.0)
             .expect("first");
         for seq in [5, 4, 0] {
             assert_eq!(
-                desk.browser_command(1, command(seq, false, None), 0.1)
+                desk.browser_command(1, &command(seq, false, None), 0.1)
                     .map_err(|e| e.code),
                 Err("stale_seq")
             );
         }
         let (input, _) = desk.operator_input();
         assert_eq!(input.command.map(|c| (c.seq, c.deadman)), Some((5, true)));
-        desk.browser_command(1, command(6, false, None), 0.2)
+        desk.browser_command(1, &command(6, false, None), 0.2)
             .expect("newer");
         assert_eq!(desk.operator_input().0.command.map(|c| c.seq), Some(6));
     }
@@ -552,7 +521,7 @@ mod tests {
         // The client's clock is 1000 s ahead of ours; commands take 2 ms to arrive.
         for k in 0..50u64 {
             let sent = 1000.0 + k as f64 * 0.02;
-            desk.browser_command(1, command(k + 1, true, Some(sent)), sent - 1000.0 + 0.002)
+            desk.browser_command(1, &command(k + 1, true, Some(sent)), sent - 1000.0 + 0.002)
                 .expect("command");
         }
         let received = desk.operator_input().0.command.map(|c| c.received);
@@ -562,7 +531,7 @@ mod tests {
         );
         // The process stalls for 1 s: a command sent before the stall arrives after it.
         let sent = 1000.0 + 50.0 * 0.02;
-        desk.browser_command(1, command(51, true, Some(sent)), 2.0)
+        desk.browser_command(1, &command(51, true, Some(sent)), 2.0)
             .expect("late command");
         let c = desk.operator_input().0.command.expect("stored");
         assert!(
@@ -571,7 +540,7 @@ mod tests {
             c.received
         );
         // Without a send time, the arrival time stands.
-        desk.browser_command(1, command(52, true, None), 2.5)
+        desk.browser_command(1, &command(52, true, None), 2.5)
             .expect("command");
         assert_eq!(
             desk.operator_input().0.command.map(|c| c.received),
@@ -586,11 +555,11 @@ mod tests {
         desk.claim(1, "t", false, tx).expect("claim");
         desk.browser_command(
             1,
-            BrowserCommand {
+            &Command {
                 seq: 1,
                 axes: [0.5; 6],
                 deadman: true,
-                sent: None,
+                t: None,
             },
             0.0,
         )
@@ -610,11 +579,11 @@ mod tests {
         assert_eq!(
             desk.browser_command(
                 1,
-                BrowserCommand {
+                &Command {
                     seq: 2,
                     axes: [0.0; 6],
                     deadman: false,
-                    sent: None
+                    t: None,
                 },
                 0.0
             )

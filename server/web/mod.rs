@@ -1,24 +1,26 @@
 //! The HTTP and WebSocket server: the web UI's static assets, the JSON API, and the state stream.
 //!
 //! Routes: `GET /` (the console), static assets (embedded in the binary: `web/static/` and the
-//! three.js files from `web/node_modules`), `GET /healthz`, `GET /api/state`, `GET /api/modes`,
-//! `GET /ws` (see [`session`]). A broadcaster task turns the control loop's latest snapshot into
-//! one JSON string at the broadcast rate and hands it to every client through a
-//! `tokio::sync::broadcast` channel whose bounded per-receiver queue drops the oldest message
-//! for a slow client: serialisation happens once per broadcast, and no client can hold up the
+//! three.js files vendored in `web/vendor/three`), `GET /healthz`, `GET /api/state`, `GET /api/modes`,
+//! `GET /api/schema` (the protocol's JSON Schema), `GET /ws` (see [`session`]). A broadcaster
+//! task turns the control loop's latest snapshot into one serialised `state` message at the
+//! broadcast rate and hands its shared bytes to every client through a `tokio::sync::broadcast`
+//! channel whose bounded per-receiver queue drops the oldest message for a slow client:
+//! serialisation happens once per broadcast, no client copies it, and no client can hold up the
 //! loop or the other clients.
 
 mod assets;
 pub mod session;
 
 use crate::backend::Clock;
-use crate::cli::ModesJson;
 use crate::config::Plan;
+use crate::protocol::{ConsoleInfo, Health, ServerMessage};
 use crate::runtime::desk::Desk;
-use crate::runtime::snapshot::{Snapshot, system_json};
+use crate::runtime::snapshot::Snapshot;
 use crate::system::System;
 use axum::Router;
 use axum::extract::State;
+use axum::extract::ws::Utf8Bytes;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -36,42 +38,42 @@ pub struct App {
     pub clock: Clock,
     /// Server settings.
     pub config: crate::config::ServerConfig,
-    /// The `hello` message minus role and session (built once).
-    pub hello: serde_json::Value,
+    /// What `hello` says about the console (built once).
+    pub info: ConsoleInfo,
     /// `GET /api/modes` body (built once).
     pub modes: String,
-    /// The latest `state` message.
-    pub latest: watch::Receiver<Arc<str>>,
-    /// The state stream.
-    pub states: broadcast::Sender<Arc<str>>,
+    /// `GET /api/schema` body (built once).
+    pub schema: String,
+    /// The latest `state` message, serialised.
+    pub latest: watch::Receiver<Utf8Bytes>,
+    /// The state stream: each state serialised once, its bytes shared by every client.
+    pub states: broadcast::Sender<Utf8Bytes>,
     /// The loop's snapshots (for health).
     pub snapshots: watch::Receiver<Arc<Snapshot>>,
 }
 
 /// Builds the shared state and starts the broadcaster on the current runtime.
 pub fn app(
-    config: &Plan,
+    plan: &Plan,
     system: Arc<System>,
     desk: Arc<Desk>,
     clock: Clock,
     snapshots: watch::Receiver<Arc<Snapshot>>,
 ) -> Arc<App> {
-    let modes = crate::cli::modes_json(&system, true).ok();
-    let modes_text = modes
-        .as_ref()
-        .and_then(|m| serde_json::to_string(m).ok())
-        .unwrap_or_else(|| "{}".into());
-    let hello = hello_json(config, &system, modes.as_ref());
-    let (states, _) = broadcast::channel(config.server.client_queue);
-    let first = snapshots.borrow().state_json(&system, 0, desk.observers());
-    let (latest_tx, latest) = watch::channel::<Arc<str>>(Arc::from(first));
+    let info = ConsoleInfo::new(plan);
+    let modes = serde_json::to_string(&info.modes).unwrap_or_else(|_| "null".into());
+    let schema = crate::protocol::schema().to_string();
+    let (states, _) = broadcast::channel(plan.server.client_queue);
+    let first = state_text(&snapshots.borrow(), &system, 0, desk.observers());
+    let (latest_tx, latest) = watch::channel(first);
     let app = Arc::new(App {
         system,
         desk,
         clock,
-        config: config.server.clone(),
-        hello,
-        modes: modes_text,
+        config: plan.server.clone(),
+        info,
+        modes,
+        schema,
         latest,
         states,
         snapshots,
@@ -80,37 +82,14 @@ pub fn app(
     app
 }
 
-fn hello_json(config: &Plan, system: &System, modes: Option<&ModesJson>) -> serde_json::Value {
-    let c = &config.control;
-    serde_json::json!({
-        "type": "hello",
-        "protocol": crate::protocol::PROTOCOL_VERSION,
-        "system": system_json(system),
-        "modes": modes,
-        "groups": crate::modes::Group::ALL.iter().map(|g| serde_json::json!({
-            "group": g.number(), "name": g.name(),
-            "count": g.count(system.n() as u32, system.m() as u32),
-        })).collect::<Vec<_>>(),
-        "control": {
-            "rate_hz": c.rate_hz,
-            "watchdog_s": c.watchdog_s,
-            "localisation_timeout_s": c.localisation_timeout_s,
-            "speeds": {
-                "arm_linear": c.speeds.arm_linear, "arm_angular": c.speeds.arm_angular,
-                "object_linear": c.speeds.object_linear, "object_angular": c.speeds.object_angular,
-                "base_linear": c.speeds.base_linear, "base_angular": c.speeds.base_angular,
-            },
-            "follower": c.follower.law,
-        },
-        "server": {
-            "broadcast_hz": config.server.broadcast_hz,
-            "max_message_bytes": config.server.max_message_bytes,
-            "command_rate_hz": 50,
-        },
-    })
+/// The `state` message of `snapshot`, serialised.
+fn state_text(snapshot: &Snapshot, system: &System, seq: u64, observers: usize) -> Utf8Bytes {
+    ServerMessage::State(snapshot.state(system, seq, observers))
+        .to_json()
+        .into()
 }
 
-async fn broadcast_states(app: Arc<App>, latest: watch::Sender<Arc<str>>) {
+async fn broadcast_states(app: Arc<App>, latest: watch::Sender<Utf8Bytes>) {
     let mut interval =
         tokio::time::interval(Duration::from_secs_f64(1.0 / app.config.broadcast_hz));
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -119,8 +98,9 @@ async fn broadcast_states(app: Arc<App>, latest: watch::Sender<Arc<str>>) {
         interval.tick().await;
         seq += 1;
         let snapshot = Arc::clone(&app.snapshots.borrow());
-        let text: Arc<str> = Arc::from(snapshot.state_json(&app.system, seq, app.desk.observers()));
-        latest.send_replace(Arc::clone(&text));
+        let text = state_text(&snapshot, &app.system, seq, app.desk.observers());
+        // Cloning `Utf8Bytes` shares the buffer: serialised once, sent to every client.
+        latest.send_replace(text.clone());
         // No receivers is fine: nobody is connected.
         let _ = app.states.send(text);
     }
@@ -132,6 +112,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/healthz", get(healthz))
         .route("/api/state", get(api_state))
         .route("/api/modes", get(api_modes))
+        .route("/api/schema", get(api_schema))
         .route("/ws", get(session::upgrade))
         .route("/", get(assets::index))
         .route("/{*path}", get(assets::file))
@@ -154,27 +135,34 @@ async fn healthz(State(app): State<Arc<App>>) -> Response {
     let snap = Arc::clone(&app.snapshots.borrow());
     let age = app.clock.now() - snap.output.time;
     let ok = age < 0.5;
-    let body = serde_json::json!({
-        "ok": ok,
-        "control_loop": if ok { "running" } else { "stalled" },
-        "last_tick_age_s": age,
-        "loop": snap.stats,
-        "observers": app.desk.observers(),
-        "operator": snap.operator.connected,
-    });
+    let body = Health {
+        ok,
+        control_loop: if ok { "running" } else { "stalled" },
+        last_tick_age_s: age,
+        stats: &snap.stats,
+        observers: app.desk.observers(),
+        operator: snap.operator.connected,
+    };
     let status = if ok {
         StatusCode::OK
     } else {
         StatusCode::SERVICE_UNAVAILABLE
     };
-    json_response(status, body.to_string())
+    json_response(
+        status,
+        serde_json::to_string(&body).unwrap_or_else(|_| "{}".into()),
+    )
 }
 
 async fn api_state(State(app): State<Arc<App>>) -> Response {
-    let text = app.latest.borrow().to_string();
+    let text = app.latest.borrow().as_str().to_owned();
     json_response(StatusCode::OK, text)
 }
 
 async fn api_modes(State(app): State<Arc<App>>) -> Response {
     json_response(StatusCode::OK, app.modes.clone())
+}
+
+async fn api_schema(State(app): State<Arc<App>>) -> Response {
+    json_response(StatusCode::OK, app.schema.clone())
 }

@@ -9,10 +9,13 @@
 //! that does not take a write within [`WRITE_TIMEOUT`] is disconnected.
 
 use super::App;
-use crate::control::Event;
-use crate::protocol::{ClientMessage, ProtocolError, error_json, parse};
-use crate::runtime::desk::{BrowserCommand, ClaimError};
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use crate::protocol::client::{Claim, Ping};
+use crate::protocol::{
+    Ack, AckedRequest, ClientMessage, Pong, ProtocolError, Role, RoleName, RoleReason,
+    ServerMessage,
+};
+use crate::runtime::desk::ClaimError;
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Query, State};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
@@ -50,8 +53,13 @@ pub async fn upgrade(
         .on_upgrade(move |socket| run(socket, q, app))
 }
 
-fn role_json(role: &str, reason: &str) -> String {
-    serde_json::json!({"type": "role", "role": role, "reason": reason}).to_string()
+fn role_json(role: RoleName, reason: RoleReason) -> String {
+    ServerMessage::Role(Role {
+        role,
+        reason,
+        message: None,
+    })
+    .to_json()
 }
 
 fn claim_error(e: ClaimError) -> ProtocolError {
@@ -95,7 +103,7 @@ async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
     desk.session_open(true);
     let (direct_tx, direct_rx) = mpsc::channel::<String>(64);
     let mut first = Vec::new();
-    let mut role = "observer";
+    let mut role = RoleName::Observer;
     match q.role.as_deref() {
         None | Some("observer") => {}
         Some("operator") => {
@@ -106,25 +114,29 @@ async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
                 takeover,
                 direct_tx.clone(),
             ) {
-                Ok(()) => role = "operator",
+                Ok(()) => role = RoleName::Operator,
                 Err(e) => first.push(claim_error(e).to_json()),
             }
         }
-        Some(other) => first.push(error_json(
-            "bad_message",
-            &format!(
-                "unknown role `{}`: use role=observer or role=operator&token=…",
-                other.chars().take(32).collect::<String>()
-            ),
-        )),
+        Some(other) => first.push(
+            ProtocolError::new(
+                "bad_message",
+                format!(
+                    "unknown role `{}`: use role=observer or role=operator&token=…",
+                    other.chars().take(32).collect::<String>()
+                ),
+            )
+            .to_json(),
+        ),
     }
-    let mut hello = app.hello.clone();
-    hello["role"] = serde_json::Value::from(role);
-    hello["session"] = serde_json::Value::from(id);
-    let mut messages = vec![hello.to_string()];
-    messages.extend(first);
-    messages.push(app.latest.borrow().to_string());
-    tracing::info!(session = id, role, "client connected");
+    let mut messages: Vec<Utf8Bytes> = vec![
+        ServerMessage::Hello(app.info.hello(role, id))
+            .to_json()
+            .into(),
+    ];
+    messages.extend(first.into_iter().map(Utf8Bytes::from));
+    messages.push(app.latest.borrow().clone());
+    tracing::info!(session = id, ?role, "client connected");
 
     let (sink, stream) = socket.split();
     let states = app.states.subscribe();
@@ -138,8 +150,8 @@ async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
 
 async fn write_loop(
     mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
-    first: Vec<String>,
-    mut states: broadcast::Receiver<Arc<str>>,
+    first: Vec<Utf8Bytes>,
+    mut states: broadcast::Receiver<Utf8Bytes>,
     mut direct: mpsc::Receiver<String>,
 ) {
     async fn send(
@@ -152,7 +164,7 @@ async fn write_loop(
         )
     }
     for m in first {
-        if !send(&mut sink, Message::Text(m.into())).await {
+        if !send(&mut sink, Message::Text(m)).await {
             return;
         }
     }
@@ -166,7 +178,8 @@ async fn write_loop(
                 None => return,
             },
             s = states.recv() => match s {
-                Ok(text) => Message::Text(text.to_string().into()),
+                // The bytes are shared by every client: no copy per connection.
+                Ok(text) => Message::Text(text),
                 Err(broadcast::error::RecvError::Lagged(_)) => continue,
                 Err(broadcast::error::RecvError::Closed) => return,
             },
@@ -201,10 +214,13 @@ async fn read_loop(
             Ok(Message::Text(t)) => t,
             Ok(Message::Binary(_)) => {
                 if bucket.take() {
-                    reply(error_json(
-                        "bad_message",
-                        "binary frames are not part of the protocol: send JSON text",
-                    ));
+                    reply(
+                        ProtocolError::new(
+                            "bad_message",
+                            "binary frames are not part of the protocol: send JSON text",
+                        )
+                        .to_json(),
+                    );
                 }
                 continue;
             }
@@ -213,14 +229,17 @@ async fn read_loop(
         };
         if text.len() > limit {
             if bucket.take() {
-                reply(error_json(
-                    "too_large",
-                    &format!("message of {} bytes; the limit is {limit}", text.len()),
-                ));
+                reply(
+                    ProtocolError::new(
+                        "too_large",
+                        format!("message of {} bytes; the limit is {limit}", text.len()),
+                    )
+                    .to_json(),
+                );
             }
             continue;
         }
-        let msg = match parse(text.as_str()) {
+        let msg = match ClientMessage::decode(text.as_str()) {
             Ok(m) => m,
             Err(e) => {
                 if bucket.take() {
@@ -238,13 +257,16 @@ async fn read_loop(
                 .is_none_or(|w| now.duration_since(w) > Duration::from_secs(1))
             {
                 bucket.warned = Some(now);
-                reply(error_json(
-                    "rate_limited",
-                    &format!(
-                        "more than {} messages per second: messages are being dropped",
-                        bucket.rate
-                    ),
-                ));
+                reply(
+                    ProtocolError::new(
+                        "rate_limited",
+                        format!(
+                            "more than {} messages per second: messages are being dropped",
+                            bucket.rate
+                        ),
+                    )
+                    .to_json(),
+                );
             }
             continue;
         }
@@ -267,71 +289,56 @@ fn handle(
             "you are an observer: commands are refused (claim the operator role with the token)",
         ));
     }
-    let event = match msg {
-        ClientMessage::Command {
-            seq,
-            axes,
-            deadman,
-            t,
-        } => {
-            let command = BrowserCommand {
-                seq,
-                axes,
-                deadman,
-                sent: t,
-            };
+    match &msg {
+        ClientMessage::Command(command) => {
             return desk.browser_command(id, command, app.clock.now());
         }
-        ClientMessage::Estop => {
+        ClientMessage::Estop {} => {
             acknowledge_stop(app, desk.request_stop(), direct.clone());
             return Ok(());
         }
-        ClientMessage::Ping { t } => {
+        ClientMessage::Ping(Ping { t }) => {
             // Pongs never take the last slots of the reply queue: errors and acknowledgements
             // (of an e-stop above all) still get through to a client that floods pings.
             if direct.capacity() > RESERVED_REPLIES {
-                let pong =
-                    serde_json::json!({"type": "pong", "t": t, "server_time": app.clock.now()});
-                let _ = direct.try_send(pong.to_string());
+                let pong = ServerMessage::Pong(Pong {
+                    t: t.clone(),
+                    server_time: app.clock.now(),
+                });
+                let _ = direct.try_send(pong.to_json());
             }
             return Ok(());
         }
-        ClientMessage::Claim { token, takeover } => {
-            desk.claim(id, &token, takeover, direct.clone())
+        ClientMessage::Claim(Claim { token, takeover }) => {
+            desk.claim(id, token, *takeover, direct.clone())
                 .map_err(claim_error)?;
-            let _ = direct.try_send(role_json("operator", "claimed"));
+            let _ = direct.try_send(role_json(RoleName::Operator, RoleReason::Claimed));
             return Ok(());
         }
-        ClientMessage::Release => {
+        ClientMessage::Release {} => {
             desk.release(id);
-            let _ = direct.try_send(role_json("observer", "released"));
+            let _ = direct.try_send(role_json(RoleName::Observer, RoleReason::Released));
             return Ok(());
         }
-        ClientMessage::InputSource { source } => return desk.set_source(id, source),
-        ClientMessage::CycleGroup => Event::CycleGroup,
-        ClientMessage::CycleTarget => Event::CycleTarget,
-        ClientMessage::Select { group, targets } => Event::Select { group, targets },
-        ClientMessage::Reset => Event::Reset,
-        ClientMessage::Options {
-            translation_axes,
-            rotation_axes,
-        } => Event::Frames {
-            translation: translation_axes,
-            rotation: rotation_axes,
-        },
+        ClientMessage::InputSource(choice) => return desk.set_source(id, choice.source),
+        _ => {}
+    }
+    let Some(event) = msg.request() else {
+        return Ok(());
     };
     let result = desk.request(id, event)?;
     let direct = direct.clone();
     tokio::spawn(async move {
         let text = match tokio::time::timeout(Duration::from_secs(2), result).await {
             Ok(Ok(Ok(()))) => return,
-            Ok(Ok(Err(e))) => error_json(e.code(), &e.to_string()),
-            Ok(Err(_)) => error_json(
+            Ok(Ok(Err(e))) => ProtocolError::new(e.code(), e.to_string()),
+            Ok(Err(_)) => ProtocolError::new(
                 "read_only",
                 "you no longer operate: the request was dropped",
             ),
-            Err(_) => error_json("busy", "the control loop did not answer in time"),
-        };
+            Err(_) => ProtocolError::new("busy", "the control loop did not answer in time"),
+        }
+        .to_json();
         let _ = direct.try_send(text);
     });
     Ok(())
@@ -349,11 +356,13 @@ fn acknowledge_stop(app: &Arc<App>, n: u64, direct: mpsc::Sender<String>) {
         )
         .await;
         let text = match applied {
-            Ok(Ok(s)) => serde_json::json!({
-                "type": "ack", "request": "estop", "tick": s.output.tick,
+            Ok(Ok(s)) => ServerMessage::Ack(Ack {
+                request: AckedRequest::Estop,
+                tick: s.output.tick,
             })
-            .to_string(),
-            _ => error_json("busy", "the control loop did not latch the e-stop in time"),
+            .to_json(),
+            _ => ProtocolError::new("busy", "the control loop did not latch the e-stop in time")
+                .to_json(),
         };
         let _ = direct.try_send(text);
     });

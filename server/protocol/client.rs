@@ -1,0 +1,397 @@
+//! Client → server: [`ClientMessage`], decoded straight from a text frame into what the desk and
+//! the loop consume, and checked.
+//!
+//! Decoding is strict: unknown fields, duplicate keys and wrong types are refused
+//! (`bad_message`), an unknown `type` is `unknown_type`, and a value out of range (an axis
+//! outside [−1, 1], not six axes, a non-finite send time, too many targets) is `bad_value` or
+//! `bad_targets`. A refused message changes nothing.
+
+use super::ProtocolError;
+use crate::control::Event;
+use crate::geometry::AxesFrame;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Names of the six command axes, for messages.
+pub const AXIS_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+/// Most targets a `select` may list (a system has at most 64 arms and 64 bases).
+pub const MAX_SELECT_TARGETS: usize = 128;
+
+/// A message from a client.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ClientMessage {
+    /// The operator's high-level command; send it at `server.command_rate_hz` (in `hello`).
+    Command(Command),
+    /// Next mode group (the paper's first button).
+    CycleGroup {},
+    /// Next target inside the group (the paper's second button).
+    CycleTarget {},
+    /// Direct selection of a group and a target set.
+    Select(Select),
+    /// Latch the e-stop (from the operator; never rate limited).
+    Estop {},
+    /// Clear the e-stop.
+    Reset {},
+    /// Round trip: answered by a `pong` echoing `t`.
+    Ping(Ping),
+    /// Ask for the operator role on this connection.
+    Claim(Claim),
+    /// Give up the operator role (become an observer).
+    Release {},
+    /// The axes of group-4 object motion.
+    Options(Options),
+    /// Which device drives.
+    InputSource(InputSourceChoice),
+}
+
+/// `command`: the operator's high-level command.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Command {
+    /// Sequence number; must increase on a connection (an older one is refused, `stale_seq`).
+    pub seq: u64,
+    /// `[x, y, z, roll, pitch, yaw]`, each in [−1, 1]; what they move depends on the group
+    /// (`hello.groups[].stick`).
+    pub axes: [f64; 6],
+    /// The deadman is held: nothing moves without it.
+    pub deadman: bool,
+    /// When the client sent it, seconds on the client's own monotonic clock (optional,
+    /// recommended): a command that arrives later than it should counts as old.
+    #[serde(default)]
+    pub t: Option<f64>,
+}
+
+/// `select`: a group and its targets.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Select {
+    /// Group number, 1 to 6.
+    pub group: u64,
+    /// Part ids (`husky.arm`, `dingo.base`); empty: the group's default target. For groups 5
+    /// and 6 the first base leads.
+    #[serde(default)]
+    pub targets: Vec<String>,
+}
+
+/// `ping`: a round-trip probe.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Ping {
+    /// Anything; echoed in the `pong`.
+    #[serde(default)]
+    pub t: serde_json::Value,
+}
+
+/// `claim`: ask for the operator role.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Claim {
+    /// The operator token (printed by `serve`).
+    pub token: String,
+    /// Take the role from whoever holds it (they are told and become an observer).
+    #[serde(default)]
+    pub takeover: bool,
+}
+
+/// `options`: group-4 object motion axes; an absent field keeps its setting.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Options {
+    /// Axes of the object's translation: "world" or "local" (the object's).
+    #[serde(default)]
+    pub translation_axes: Option<AxesFrame>,
+    /// Axes of the object's rotation: "local" or "world".
+    #[serde(default)]
+    pub rotation_axes: Option<AxesFrame>,
+}
+
+/// `input_source`: which device drives.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InputSourceChoice {
+    /// The device.
+    pub source: InputSource,
+}
+
+/// Which input device drives the operator's commands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum InputSource {
+    /// The operator's browser (Gamepad API, on-screen controls, keyboard). The default.
+    #[default]
+    Browser,
+    /// A gamepad plugged into the server machine (gilrs).
+    ServerGamepad,
+}
+
+impl ClientMessage {
+    /// Decodes and checks one text frame.
+    pub fn decode(text: &str) -> Result<ClientMessage, ProtocolError> {
+        if !text.trim_start().starts_with('{') {
+            return Err(ProtocolError::new(
+                "bad_message",
+                "a message must be a JSON object with a `type`",
+            ));
+        }
+        let message: ClientMessage = serde_json::from_str(text).map_err(|e| refusal(&e))?;
+        message.check()?;
+        Ok(message)
+    }
+
+    /// The `type` of the message, as on the wire.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ClientMessage::Command(_) => "command",
+            ClientMessage::CycleGroup {} => "cycle_group",
+            ClientMessage::CycleTarget {} => "cycle_target",
+            ClientMessage::Select(_) => "select",
+            ClientMessage::Estop {} => "estop",
+            ClientMessage::Reset {} => "reset",
+            ClientMessage::Ping(_) => "ping",
+            ClientMessage::Claim(_) => "claim",
+            ClientMessage::Release {} => "release",
+            ClientMessage::Options(_) => "options",
+            ClientMessage::InputSource(_) => "input_source",
+        }
+    }
+
+    /// True for a message that stops motion: an e-stop, or a command with the deadman released.
+    /// Stops bypass every rate limit and queue.
+    pub fn is_stop(&self) -> bool {
+        matches!(
+            self,
+            ClientMessage::Estop {} | ClientMessage::Command(Command { deadman: false, .. })
+        )
+    }
+
+    /// True for messages only the operator may send.
+    pub fn needs_operator(&self) -> bool {
+        !matches!(self, ClientMessage::Ping(_) | ClientMessage::Claim(_))
+    }
+
+    /// The control loop's request this message is (mode changes, reset, options), if it is one.
+    pub fn request(&self) -> Option<Event> {
+        match self {
+            ClientMessage::CycleGroup {} => Some(Event::CycleGroup),
+            ClientMessage::CycleTarget {} => Some(Event::CycleTarget),
+            ClientMessage::Select(s) => Some(Event::Select {
+                group: s.group,
+                targets: s.targets.clone(),
+            }),
+            ClientMessage::Reset {} => Some(Event::Reset),
+            ClientMessage::Options(o) => Some(Event::Frames {
+                translation: o.translation_axes,
+                rotation: o.rotation_axes,
+            }),
+            ClientMessage::Estop {} => Some(Event::Estop),
+            ClientMessage::Command(_)
+            | ClientMessage::Ping(_)
+            | ClientMessage::Claim(_)
+            | ClientMessage::Release {}
+            | ClientMessage::InputSource(_) => None,
+        }
+    }
+
+    /// The value checks serde cannot make.
+    fn check(&self) -> Result<(), ProtocolError> {
+        match self {
+            ClientMessage::Command(c) => {
+                if c.t.is_some_and(|t| !t.is_finite()) {
+                    return Err(ProtocolError::new(
+                        "bad_value",
+                        "`t` (the send time) must be a finite number of seconds",
+                    ));
+                }
+                match c
+                    .axes
+                    .iter()
+                    .enumerate()
+                    .find(|(_, v)| !(v.is_finite() && v.abs() <= 1.0))
+                {
+                    Some((i, v)) => Err(ProtocolError::new(
+                        "bad_value",
+                        format!("axes[{i}] ({}) = {v} is outside [-1, 1]", AXIS_NAMES[i]),
+                    )),
+                    None => Ok(()),
+                }
+            }
+            ClientMessage::Select(s) if s.targets.len() > MAX_SELECT_TARGETS => {
+                Err(ProtocolError::new(
+                    "bad_targets",
+                    format!(
+                        "at most {MAX_SELECT_TARGETS} targets; got {}",
+                        s.targets.len()
+                    ),
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The refusal of a frame serde could not decode.
+fn refusal(e: &serde_json::Error) -> ProtocolError {
+    use serde_json::error::Category;
+    let text = truncate(&e.to_string(), 300);
+    match e.classify() {
+        Category::Data if text.starts_with("unknown variant") => ProtocolError::new(
+            "unknown_type",
+            text.replacen("unknown variant", "unknown message type", 1),
+        ),
+        // The only fixed-length array of the protocol is a command's axes.
+        Category::Data if text.starts_with("invalid length") => ProtocolError::new(
+            "bad_value",
+            format!("`axes` must hold 6 numbers [x, y, z, roll, pitch, yaw]: {text}"),
+        ),
+        Category::Data => ProtocolError::new("bad_message", text),
+        Category::Syntax | Category::Eof | Category::Io => {
+            ProtocolError::new("bad_message", format!("not valid JSON: {text}"))
+        }
+    }
+}
+
+fn truncate(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(n).collect::<String>())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn code(text: &str) -> &'static str {
+        ClientMessage::decode(text).expect_err("refused").code
+    }
+
+    #[test]
+    fn decodes_every_message() {
+        let decode = ClientMessage::decode;
+        assert_eq!(
+            decode(r#"{"type":"command","seq":3,"axes":[0,0.5,-1,0,0,1],"deadman":true}"#),
+            Ok(ClientMessage::Command(Command {
+                seq: 3,
+                axes: [0.0, 0.5, -1.0, 0.0, 0.0, 1.0],
+                deadman: true,
+                t: None,
+            }))
+        );
+        assert!(matches!(
+            decode(r#"{"type":"command","seq":3,"axes":[0,0,0,0,0,0],"deadman":false,"t":12.25}"#),
+            Ok(ClientMessage::Command(Command {
+                t: Some(12.25),
+                deadman: false,
+                ..
+            }))
+        ));
+        assert_eq!(
+            decode(r#"{"type":"cycle_group"}"#),
+            Ok(ClientMessage::CycleGroup {})
+        );
+        assert_eq!(
+            decode(r#"{"type":"select","group":4,"targets":["a.arm","b.arm"]}"#),
+            Ok(ClientMessage::Select(Select {
+                group: 4,
+                targets: vec!["a.arm".into(), "b.arm".into()]
+            }))
+        );
+        assert_eq!(
+            decode(r#"{"type":"ping","t":12.5}"#),
+            Ok(ClientMessage::Ping(Ping {
+                t: serde_json::json!(12.5)
+            }))
+        );
+        assert!(matches!(
+            decode(r#"{"type":"options","rotation_axes":"world"}"#),
+            Ok(ClientMessage::Options(Options {
+                translation_axes: None,
+                rotation_axes: Some(AxesFrame::World)
+            }))
+        ));
+        // What a client sends is what it decodes to, and back.
+        for m in [
+            ClientMessage::Estop {},
+            ClientMessage::Claim(Claim {
+                token: "x".into(),
+                takeover: true,
+            }),
+            ClientMessage::InputSource(InputSourceChoice {
+                source: InputSource::ServerGamepad,
+            }),
+        ] {
+            let text = serde_json::to_string(&m).expect("json");
+            assert!(
+                text.contains(&format!("\"type\":\"{}\"", m.kind())),
+                "{text}"
+            );
+            assert_eq!(decode(&text), Ok(m));
+        }
+    }
+
+    #[test]
+    fn refuses_bad_input_with_a_code() {
+        assert_eq!(code("not json"), "bad_message");
+        assert_eq!(code("[1,2]"), "bad_message");
+        assert_eq!(code(r#"{"type":"fly"}"#), "unknown_type");
+        assert_eq!(code(r#"{"type":3}"#), "bad_message");
+        assert_eq!(code(r#"{"seq":3}"#), "bad_message");
+        assert_eq!(
+            code(r#"{"type":"command","seq":1,"axes":[0,0,0],"deadman":true}"#),
+            "bad_value"
+        );
+        assert_eq!(
+            code(r#"{"type":"command","seq":1,"axes":[0,0,0,1.5,0,0],"deadman":true}"#),
+            "bad_value"
+        );
+        assert_eq!(
+            code(r#"{"type":"command","seq":1,"axes":[0,0,0,1e999,0,0],"deadman":true}"#),
+            "bad_message"
+        );
+        assert_eq!(
+            code(r#"{"type":"command","seq":-1,"axes":[0,0,0,0,0,0],"deadman":true}"#),
+            "bad_message"
+        );
+        assert_eq!(
+            code(r#"{"type":"command","seq":1,"axes":[0,0,0,0,0,0],"deadman":"yes"}"#),
+            "bad_message"
+        );
+        assert_eq!(code(r#"{"type":"cycle_group","extra":1}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"estop","extra":1}"#), "bad_message");
+        // Duplicate keys are refused, the type's above all: no message means two things.
+        assert_eq!(
+            code(r#"{"type":"command","seq":1,"seq":2,"axes":[0,0,0,0,0,0],"deadman":true}"#),
+            "bad_message"
+        );
+        assert_eq!(code(r#"{"type":"estop","type":"reset"}"#), "bad_message");
+        let msg = ClientMessage::decode(
+            r#"{"type":"command","seq":1,"axes":[0,0,0,0,-2,0],"deadman":true}"#,
+        )
+        .expect_err("range")
+        .message;
+        assert!(msg.contains("pitch"), "{msg}");
+        let unknown = ClientMessage::decode(r#"{"type":"fly"}"#).expect_err("unknown");
+        assert!(
+            unknown.message.contains("unknown message type `fly`")
+                && unknown.message.contains("`command`"),
+            "{}",
+            unknown.message
+        );
+    }
+
+    #[test]
+    fn stops_are_recognised() {
+        let stop = |t: &str| ClientMessage::decode(t).expect("valid").is_stop();
+        assert!(stop(r#"{"type":"estop"}"#));
+        assert!(stop(
+            r#"{"type":"command","seq":1,"axes":[0,0,0,0,0,0],"deadman":false}"#
+        ));
+        assert!(!stop(
+            r#"{"type":"command","seq":1,"axes":[0,0,0,0,0,0],"deadman":true}"#
+        ));
+        assert!(!stop(r#"{"type":"reset"}"#));
+    }
+}
