@@ -358,7 +358,7 @@ reconnect_max_s = 0.4
     let down = wait_until(LIMIT, || {
         tick(&mut base, moving);
         let l = base.link(clock.now());
-        !l.up && l.detail.starts_with("reconnecting in ")
+        !l.up && l.detail.to_string().starts_with("reconnecting in ")
     });
     assert!(down, "link goes down: {:?}", base.link(clock.now()));
     // While disconnected the loop switches to zero, then pauses altogether.
@@ -453,8 +453,8 @@ fn refused_connection_is_reported_and_retried() {
     let seen = wait_until(LIMIT, || {
         let l = base.link(clock.now());
         !l.up
-            && l.detail.starts_with("reconnecting in ")
-            && l.detail.ends_with("s: connection refused")
+            && l.detail.to_string().starts_with("reconnecting in ")
+            && l.detail.to_string().ends_with("s: connection refused")
     });
     assert!(seen, "{:?}", base.link(clock.now()));
     assert_eq!(base.link(clock.now()).kind, "rosbridge");
@@ -494,7 +494,7 @@ fn dropping_the_base_stops_it_and_close_withdraws_the_topics() {
     assert!(withdrawn, "{:?}", peer.log());
     let last_twist = peer.published(1, "/cmd_vel").pop().expect("twists");
     assert_eq!(forward_of(&last_twist), 0.0);
-    assert_eq!(robot.link(clock.now()).detail, "closed");
+    assert_eq!(robot.link(clock.now()).detail.to_string(), "closed");
 }
 
 #[test]
@@ -564,7 +564,7 @@ feedback_timeout_s = 0.3
         peer.set_feedback(topic, msg);
         let said = wait_until(LIMIT, || {
             let l = arm.link(clock.now());
-            !l.up && l.detail.contains(reason)
+            !l.up && l.detail.to_string().contains(reason)
         });
         assert!(said, "{reason}: {:?}", arm.link(clock.now()));
         assert!(x_is(0.5), "the last valid pose stays");
@@ -579,7 +579,10 @@ feedback_timeout_s = 0.3
     peer.set_publishing(false);
     let down = wait_until(LIMIT, || {
         let l = arm.link(clock.now());
-        !l.up && l.detail.starts_with("no EE pose on /jaco/ee_pose for ")
+        !l.up
+            && l.detail
+                .to_string()
+                .starts_with("no EE pose on /jaco/ee_pose for ")
     });
     assert!(down, "{:?}", arm.link(clock.now()));
     assert!(robot.link(clock.now()).up, "the connection itself is fine");
@@ -644,7 +647,7 @@ fn odometry_and_localisation_pose_topics() {
     // Connected, but odometry is configured and has not arrived: the base link is down.
     assert!(wait_until(LIMIT, || robot.link(clock.now()).up));
     let l = base.link(clock.now());
-    assert!(!l.up && l.detail.contains("odometry"), "{l:?}");
+    assert!(!l.up && l.detail.to_string().contains("odometry"), "{l:?}");
     assert!(!poses.link(clock.now()).up);
 
     peer.set_feedback("/odom", odom.to_string());
@@ -696,9 +699,11 @@ fn odometry_and_localisation_pose_topics() {
         wait_until(LIMIT, || {
             let (b, l) = (base.link(clock.now()), poses.link(clock.now()));
             !b.up
-                && b.detail.starts_with("no odometry on /odom")
+                && b.detail.to_string().starts_with("no odometry on /odom")
                 && !l.up
-                && l.detail.starts_with("dingo: no pose on /mocap/dingo/pose")
+                && l.detail
+                    .to_string()
+                    .starts_with("dingo: no pose on /mocap/dingo/pose")
         }),
         "{:?} / {:?}",
         base.link(clock.now()),

@@ -22,7 +22,7 @@ use super::NatNetSettings;
 use super::client::{NatNetClient, NatNetError, Received};
 use super::tracker::{BodySelector, Tracker};
 use super::wire::Version;
-use crate::backend::{Clock, Link, PoseSource};
+use crate::backend::{Clock, Detail, Link, PoseSource};
 use crate::config::NatNetPlan;
 use crate::control::Stamped;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -42,17 +42,25 @@ pub struct NatNetPoses {
 #[derive(Clone, Debug, Default)]
 struct Shared {
     poses: Vec<Option<Stamped>>,
-    /// Where frames are expected (for the link detail).
-    listening: String,
-    join_error: Option<String>,
-    /// "Motive 2.1.0.0" once SERVERINFO arrived.
-    server: Option<String>,
-    version: Option<(Version, bool)>,
+    /// The link's detail before the first frame: "no frames yet (where; no SERVERINFO)…".
+    waiting: Arc<str>,
+    /// What the sender is, and "NatNet 3.1 from Motive 2.1.0.0, frame " said of it (rebuilt
+    /// only when it changes, not per frame).
+    sender: Option<(Sender, Arc<str>)>,
     /// Controller time of the last frame, and its number.
     last_frame: Option<(f64, i32)>,
-    /// Bases whose body was not in the last frame (or not valid), by selector.
-    missing: Vec<String>,
-    names_known: bool,
+    /// Bases whose body was not in the last frame (or not valid), by index, whether the
+    /// model definitions (names) are known, and "; not tracked: …" said of them (empty when
+    /// every body is tracked).
+    missing: (Vec<usize>, bool, Arc<str>),
+}
+
+/// What identifies the sender in the link's detail.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Sender {
+    version: Version,
+    inferred: bool,
+    server_known: bool,
 }
 
 impl NatNetPoses {
@@ -86,10 +94,13 @@ impl NatNetPoses {
             Some(addr) => format!("unicast on {addr} from {}", client.server()),
             None => "no socket".into(),
         };
+        let join = client
+            .join_error()
+            .map(|e| format!("; {e}"))
+            .unwrap_or_default();
         let shared = Arc::new(Mutex::new(Shared {
             poses: vec![None; bodies.len()],
-            listening,
-            join_error: client.join_error().map(str::to_string),
+            waiting: Arc::from(format!("no frames yet ({listening}; no SERVERINFO){join}")),
             ..Shared::default()
         }));
         let (stop, stopped) = oneshot::channel();
@@ -136,27 +147,61 @@ fn publish(
     let stamp = capture_stamp(clock, received.received, received.latency_s);
     poses.resize(tracker.selectors().len(), None);
     tracker.update(&received.frame, client.names(), stamp, poses);
-    let missing = tracker
-        .selectors()
-        .iter()
-        .zip(poses.iter())
-        .filter(|(_, p)| p.is_none())
-        .map(|(s, _)| s.to_string())
-        .collect();
-    let server = client.server_info().map(|s| {
-        format!(
-            "{} {}",
-            s.app_name,
-            super::wire::version_string(s.app_version)
-        )
-    });
+    let missing: Vec<usize> = (0..poses.len()).filter(|&i| poses[i].is_none()).collect();
+    let sender = Sender {
+        version: received.version,
+        inferred: received.inferred,
+        server_known: client.server_info().is_some(),
+    };
     let mut s = shared.lock().unwrap_or_else(PoisonError::into_inner);
     s.poses.clone_from(poses);
-    s.server = server;
-    s.version = Some((received.version, received.inferred));
+    if s.sender.as_ref().is_none_or(|(known, _)| *known != sender) {
+        s.sender = Some((sender, sender_text(client, sender)));
+    }
     s.last_frame = Some((received_at, received.frame.frame_number));
-    s.missing = missing;
-    s.names_known = client.has_model_defs();
+    let names_known = client.has_model_defs();
+    if s.missing.0 != missing || s.missing.1 != names_known {
+        let text = missing_text(tracker, &missing, names_known);
+        s.missing = (missing, names_known, text);
+    }
+}
+
+/// "NatNet 3.1 from Motive 2.1.0.0, frame ".
+fn sender_text(client: &NatNetClient, sender: Sender) -> Arc<str> {
+    let version = if sender.inferred {
+        format!("NatNet {} (layout inferred)", sender.version)
+    } else {
+        format!("NatNet {}", sender.version)
+    };
+    let server = client.server_info().map_or_else(
+        || "no SERVERINFO".to_string(),
+        |s| {
+            format!(
+                "{} {}",
+                s.app_name,
+                super::wire::version_string(s.app_version)
+            )
+        },
+    );
+    Arc::from(format!("{version} from {server}, frame "))
+}
+
+/// "; not tracked: rigid body id 2 (no model definitions yet: names unknown)", or "".
+fn missing_text(tracker: &Tracker, missing: &[usize], names_known: bool) -> Arc<str> {
+    if missing.is_empty() {
+        return Arc::from("");
+    }
+    let selectors = tracker.selectors();
+    let names: Vec<String> = missing
+        .iter()
+        .filter_map(|&i| selectors.get(i).map(ToString::to_string))
+        .collect();
+    let unknown = if names_known {
+        ""
+    } else {
+        " (no model definitions yet: names unknown)"
+    };
+    Arc::from(format!("; not tracked: {}{unknown}", names.join(", ")))
 }
 
 /// Controller time of a frame's capture: its receive time minus its reported latency (camera
@@ -173,40 +218,28 @@ impl PoseSource for NatNetPoses {
         }
     }
 
+    /// Runs on the control loop every tick: the detail is assembled from the texts the client
+    /// task prepared and two numbers, never formatted here.
     fn link(&self, now: f64) -> Link {
         let s = self.shared();
-        let version = match s.version {
-            Some((v, false)) => format!("NatNet {v}"),
-            Some((v, true)) => format!("NatNet {v} (layout inferred)"),
-            None => "NatNet".into(),
-        };
-        let server = s.server.as_deref().unwrap_or("no SERVERINFO");
-        let Some((at, number)) = s.last_frame else {
-            let join = s
-                .join_error
-                .as_deref()
-                .map(|e| format!("; {e}"))
-                .unwrap_or_default();
-            return Link::down(
-                "natnet",
-                format!("no frames yet ({}; {server}){join}", s.listening),
-            );
+        let (Some((at, number)), Some((_, sender))) = (s.last_frame, &s.sender) else {
+            return Link::down("natnet", &s.waiting);
         };
         let age = now - at;
-        let mut detail = format!(
-            "{version} from {server}, frame {number} {:.0} ms ago",
-            age * 1000.0
-        );
-        if !s.missing.is_empty() {
-            detail.push_str(&format!("; not tracked: {}", s.missing.join(", ")));
-            if !s.names_known {
-                detail.push_str(" (no model definitions yet: names unknown)");
-            }
-        }
+        let detail = Detail::new()
+            .shared(sender)
+            .number(f64::from(number), 0)
+            .text(" ")
+            .number(age * 1000.0, 0)
+            .text(" ms ago")
+            .shared(&s.missing.2);
         if age <= LINK_TIMEOUT_S {
             Link::up("natnet", detail)
         } else {
-            Link::down("natnet", format!("frames stopped: {detail}"))
+            Link::down(
+                "natnet",
+                Detail::new().text("frames stopped: ").append(&detail),
+            )
         }
     }
 }
@@ -326,9 +359,10 @@ mod tests {
         assert!(got.stamp < now && got.stamp > now - 1.0, "{}", got.stamp);
         let link = poses.link(clock.now());
         assert!(link.up, "{link:?}");
-        assert!(link.detail.contains("NatNet 3.0"), "{}", link.detail);
-        assert!(link.detail.contains("Motive 2.1.0.0"), "{}", link.detail);
-        assert!(link.detail.contains("rigid body id 99"), "{}", link.detail);
+        let detail = link.detail.to_string();
+        assert!(detail.contains("NatNet 3.0"), "{detail}");
+        assert!(detail.contains("Motive 2.1.0.0"), "{detail}");
+        assert!(detail.contains("rigid body id 99"), "{detail}");
         drop(poses);
         // After the drop the task says goodbye.
         let mut saw_disconnect = false;

@@ -14,7 +14,7 @@
 
 use super::RobotParts;
 use super::connection::{Connection, Feed, KIND, Spec};
-use crate::backend::{Clock, Link, Manipulator, MobileBase, Odometry, PoseSource};
+use crate::backend::{Clock, Detail, Link, Manipulator, MobileBase, Odometry, PoseSource};
 use crate::config::RobotPlan;
 use crate::control::Stamped;
 use crate::geometry::{BaseVelocity, Iso, pose_is_finite};
@@ -180,6 +180,8 @@ impl Drop for RosArm {
 pub struct RosPoses {
     /// Per base, in system order.
     sources: Vec<Arc<Connection>>,
+    /// "N pose topic(s) fresh".
+    fresh: Arc<str>,
 }
 
 impl RosPoses {
@@ -189,6 +191,7 @@ impl RosPoses {
     pub fn new(robots: &[&RosRobot]) -> RosPoses {
         RosPoses {
             sources: robots.iter().map(|r| Arc::clone(&r.conn)).collect(),
+            fresh: Arc::from(format!("{} pose topic(s) fresh", robots.len())),
         }
     }
 }
@@ -202,18 +205,23 @@ impl PoseSource for RosPoses {
 
     /// Up when every pose topic is fresh; otherwise the detail names each failing unit.
     fn link(&self, now: f64) -> Link {
-        let down: Vec<String> = self
-            .sources
-            .iter()
-            .filter_map(|s| {
-                let l = s.link(Some(Feed::Pose), now);
-                (!l.up).then(|| format!("{}: {}", s.spec.unit, l.detail))
-            })
-            .collect();
+        let mut down = Detail::new();
+        for source in &self.sources {
+            let l = source.link(Some(Feed::Pose), now);
+            if !l.up {
+                if !down.is_empty() {
+                    down = down.text("; ");
+                }
+                down = down
+                    .shared(&source.spec.texts.unit)
+                    .text(": ")
+                    .append(&l.detail);
+            }
+        }
         if down.is_empty() {
-            Link::up(KIND, format!("{} pose topic(s) fresh", self.sources.len()))
+            Link::up(KIND, &self.fresh)
         } else {
-            Link::down(KIND, down.join("; "))
+            Link::down(KIND, down)
         }
     }
 }

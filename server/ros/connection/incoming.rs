@@ -9,6 +9,7 @@ use crate::control::Stamped;
 use crate::geometry::Iso;
 use crate::ros::protocol::{self, Incoming};
 use serde_json::Value;
+use std::sync::Arc;
 use tracing::{debug, warn};
 
 impl Task {
@@ -33,10 +34,13 @@ impl Task {
     /// Records a problem the bridge reported or caused; logs it when it differs from the last.
     fn note_bridge(&self, text: String, now: f64) {
         let mut state = lock(&self.state);
-        if state.bridge_status.as_ref().is_none_or(|(_, s)| *s != text) {
-            warn!(unit = %self.spec.unit, "rosbridge at {}: {text}", self.spec.url);
+        match &mut state.bridge_status {
+            Some((at, s)) if **s == *text => *at = now,
+            status => {
+                warn!(unit = %self.spec.unit, "rosbridge at {}: {text}", self.spec.url);
+                *status = Some((now, Arc::from(text)));
+            }
         }
-        state.bridge_status = Some((now, text));
     }
 
     fn on_publish(&self, topic: &str, msg: &Value, now: f64) {

@@ -6,6 +6,7 @@ use crate::geometry::{BaseVelocity, Iso};
 use crate::ros::protocol::{self, MsgType, RosTime};
 use crate::ros::{RobotParts, RosVersion, RosbridgeConfig};
 use serde_json::Value;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// Commands older than this, seconds (or 3 publish periods if longer), are stale.
@@ -47,6 +48,40 @@ pub struct Spec {
     pub reconnect_min_s: f64,
     /// Longest reconnection wait, seconds.
     pub reconnect_max_s: f64,
+    /// The link's sentences, written once here so the loop never formats them.
+    pub(crate) texts: LinkTexts,
+}
+
+/// The fixed parts of a connection's link details, built with its [`Spec`].
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct LinkTexts {
+    /// The unit id.
+    pub unit: Arc<str>,
+    /// "connecting to URL".
+    pub connecting: Arc<str>,
+    /// "connected to URL".
+    pub connected: Arc<str>,
+    /// Per feed (indexed by [`Feed::index`]): "connected to URL, waiting for FEED on TOPIC".
+    pub waiting: [Option<Arc<str>>; 3],
+    /// Per feed: "no FEED on TOPIC for ".
+    pub missing: [Option<Arc<str>>; 3],
+}
+
+impl LinkTexts {
+    /// The texts of unit `unit` on bridge `url`, with the topic of each feed it subscribes.
+    fn new(unit: &str, url: &str, topics: [Option<&str>; 3]) -> LinkTexts {
+        let connected = format!("connected to {url}");
+        let per_feed = |make: &dyn Fn(Feed, &str) -> String| {
+            Feed::ALL.map(|f| topics[f.index()].map(|t| Arc::from(make(f, t))))
+        };
+        LinkTexts {
+            unit: Arc::from(unit),
+            connecting: Arc::from(format!("connecting to {url}")),
+            waiting: per_feed(&|f, t| format!("{connected}, waiting for {} on {t}", f.label())),
+            missing: per_feed(&|f, t| format!("no {} on {t} for ", f.label())),
+            connected: Arc::from(connected),
+        }
+    }
 }
 
 impl Spec {
@@ -58,13 +93,20 @@ impl Spec {
         publish_rate_hz: f64,
     ) -> Self {
         let period = 1.0 / publish_rate_hz;
+        let ee_pose_topic = config.ee_pose_topic.clone().filter(|_| parts.arm);
+        let feed_topics = [
+            ee_pose_topic.as_deref(),
+            config.odom_topic.as_deref(),
+            config.pose_topic.as_deref(),
+        ];
         Spec {
+            texts: LinkTexts::new(unit_id, &config.url, feed_topics),
             unit: unit_id.to_string(),
             url: config.url.clone(),
             version: config.ros_version,
             cmd_vel_topic: config.cmd_vel_topic.clone().filter(|_| parts.base),
             ee_target_topic: config.ee_target_topic.clone().filter(|_| parts.arm),
-            ee_pose_topic: config.ee_pose_topic.clone().filter(|_| parts.arm),
+            ee_pose_topic,
             odom_topic: config.odom_topic.clone(),
             pose_topic: config.pose_topic.clone(),
             mount_frame: config.mount_frame_for(unit_id),
@@ -166,6 +208,18 @@ pub enum Feed {
 }
 
 impl Feed {
+    /// Every feed, in [`Feed::index`] order.
+    pub(super) const ALL: [Feed; 3] = [Feed::EePose, Feed::Odometry, Feed::Pose];
+
+    /// Position in [`Feed::ALL`].
+    pub(super) fn index(self) -> usize {
+        match self {
+            Feed::EePose => 0,
+            Feed::Odometry => 1,
+            Feed::Pose => 2,
+        }
+    }
+
     pub(super) fn label(self) -> &'static str {
         match self {
             Feed::EePose => "EE pose",

@@ -2,9 +2,9 @@
 //! feedback, bridge status) and the link's health judged from it ([`State::link`]).
 
 use super::{Feed, KIND, Spec};
-use crate::backend::{Link, Odometry};
+use crate::backend::{Detail, Link, Odometry};
 use crate::control::Stamped;
-use std::sync::{Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 /// Where the connection is.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,7 +21,7 @@ pub enum Phase {
         /// Controller time of the next attempt.
         at: f64,
         /// Why the last attempt or session failed.
-        error: String,
+        error: Arc<str>,
     },
     /// Shut down.
     Closed,
@@ -37,7 +37,7 @@ pub struct FeedState<T> {
     /// Messages rejected so far.
     pub rejected: u64,
     /// Controller time and reason of the latest rejection.
-    pub last_rejection: Option<(f64, String)>,
+    pub last_rejection: Option<(f64, Arc<str>)>,
 }
 
 impl<T> Default for FeedState<T> {
@@ -63,8 +63,12 @@ impl<T> FeedState<T> {
         let new = self
             .last_rejection
             .as_ref()
-            .is_none_or(|(_, r)| *r != reason);
-        self.last_rejection = Some((now, reason));
+            .is_none_or(|(_, r)| **r != *reason);
+        if new {
+            self.last_rejection = Some((now, Arc::from(reason)));
+        } else if let Some((at, _)) = &mut self.last_rejection {
+            *at = now;
+        }
         new
     }
 
@@ -99,7 +103,7 @@ pub struct State {
     pub pose: FeedState<Stamped>,
     /// Controller time and text of the latest error or warning from the bridge in this session
     /// (a status op, an undecodable frame).
-    pub bridge_status: Option<(f64, String)>,
+    pub bridge_status: Option<(f64, Arc<str>)>,
 }
 
 impl Default for State {
@@ -115,7 +119,7 @@ impl Default for State {
 }
 
 impl State {
-    fn feed_times(&self, feed: Feed) -> (Option<f64>, Option<&(f64, String)>) {
+    fn feed_times(&self, feed: Feed) -> (Option<f64>, Option<&(f64, Arc<str>)>) {
         match feed {
             Feed::EePose => (self.ee.received, self.ee.last_rejection.as_ref()),
             Feed::Odometry => (self.odom.received, self.odom.last_rejection.as_ref()),
@@ -125,42 +129,54 @@ impl State {
 
     /// The link as seen at `now`: up only when connected and, if `need` names a feed, that
     /// feed delivered a valid message in this session within the feedback timeout.
+    ///
+    /// Runs on the control loop every tick: the detail is assembled from the spec's prepared
+    /// texts and numbers, never formatted here (see [`Detail`]).
     pub fn link(&self, spec: &Spec, need: Option<Feed>, now: f64) -> Link {
+        let texts = &spec.texts;
         let since = match &self.phase {
-            Phase::Connecting => return Link::down(KIND, format!("connecting to {}", spec.url)),
+            Phase::Connecting => return Link::down(KIND, &texts.connecting),
             Phase::Retrying { at, error } => {
-                return Link::down(
-                    KIND,
-                    format!("reconnecting in {:.1} s: {error}", (at - now).max(0.0)),
-                );
+                let detail = Detail::new()
+                    .text("reconnecting in ")
+                    .number((at - now).max(0.0), 1)
+                    .text(" s: ")
+                    .shared(error);
+                return Link::down(KIND, detail);
             }
             Phase::Closed => return Link::down(KIND, "closed"),
             Phase::Connected { since } => *since,
         };
-        let connected = format!("connected to {}", spec.url);
-        let Some((feed, topic)) = need.and_then(|f| Some((f, spec.topic(f)?))) else {
-            return Link::up(KIND, connected);
+        let Some(feed) = need.filter(|f| spec.topic(*f).is_some()) else {
+            return Link::up(KIND, &texts.connected);
         };
         let (received, rejection) = self.feed_times(feed);
         let received = received.filter(|t| *t >= since);
         let age = now - received.unwrap_or(since);
         if received.is_some() && age <= spec.feedback_timeout_s {
-            return Link::up(KIND, connected);
+            return Link::up(KIND, &texts.connected);
         }
+        let prepared = |t: &[Option<Arc<str>>; 3]| t[feed.index()].clone().unwrap_or_default();
         let mut detail = if received.is_none() && age <= spec.feedback_timeout_s {
-            format!("{connected}, waiting for {} on {topic}", feed.label())
+            Detail::new().shared(&prepared(&texts.waiting))
         } else {
-            format!("no {} on {topic} for {:.1} s", feed.label(), age.max(0.0))
+            Detail::new()
+                .shared(&prepared(&texts.missing))
+                .number(age.max(0.0), 1)
+                .text(" s")
         };
         if let Some((t, reason)) = rejection
             && received.is_none_or(|r| *t > r)
         {
-            detail.push_str(&format!(" (last message rejected: {reason})"));
+            detail = detail
+                .text(" (last message rejected: ")
+                .shared(reason)
+                .text(")");
         }
         if let Some((t, s)) = &self.bridge_status
             && received.is_none_or(|r| *t > r)
         {
-            detail.push_str(&format!(" (bridge: {s})"));
+            detail = detail.text(" (bridge: ").shared(s).text(")");
         }
         Link::down(KIND, detail)
     }

@@ -97,7 +97,7 @@ impl Task {
             };
             self.set_phase(Phase::Retrying {
                 at: self.clock.now() + backoff,
-                error,
+                error: Arc::from(error),
             });
             tokio::select! {
                 _ = tokio::time::sleep(Duration::from_secs_f64(backoff)) => {}

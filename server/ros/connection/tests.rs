@@ -124,7 +124,7 @@ fn link_details() {
     let mut st = State::default();
     let ee = Some(Feed::EePose);
     assert_eq!(
-        st.link(&s, ee, 0.0).detail,
+        st.link(&s, ee, 0.0).detail.to_string(),
         "connecting to ws://10.0.0.5:9090"
     );
     st.phase = Phase::Retrying {
@@ -133,17 +133,23 @@ fn link_details() {
     };
     let l = st.link(&s, ee, 1.0);
     assert!(!l.up);
-    assert_eq!(l.detail, "reconnecting in 2.0 s: connection refused");
+    assert_eq!(
+        l.detail.to_string(),
+        "reconnecting in 2.0 s: connection refused"
+    );
     st.phase = Phase::Connected { since: 10.0 };
     // Connected, no feedback yet: down, waiting; the connection alone is up.
     let l = st.link(&s, ee, 10.2);
     assert!(
-        !l.up && l.detail.contains("waiting for EE pose on /ee_pose"),
+        !l.up
+            && l.detail
+                .to_string()
+                .contains("waiting for EE pose on /ee_pose"),
         "{l:?}"
     );
     assert!(st.link(&s, None, 10.2).up);
     let l = st.link(&s, ee, 10.8);
-    assert_eq!(l.detail, "no EE pose on /ee_pose for 0.8 s");
+    assert_eq!(l.detail.to_string(), "no EE pose on /ee_pose for 0.8 s");
     // Feedback from before the session does not count.
     st.ee.accept(
         Stamped {
@@ -162,13 +168,13 @@ fn link_details() {
     );
     let l = st.link(&s, ee, 11.0);
     assert_eq!(
-        (l.up, l.detail.as_str()),
+        (l.up, l.detail.to_string().as_str()),
         (true, "connected to ws://10.0.0.5:9090")
     );
     assert_eq!(l.kind, "rosbridge");
     let l = st.link(&s, ee, 11.7);
     assert_eq!(
-        (l.up, l.detail.as_str()),
+        (l.up, l.detail.to_string().as_str()),
         (false, "no EE pose on /ee_pose for 0.8 s")
     );
     assert!(st.ee.reject("zero quaternion".into(), 11.2));
@@ -179,19 +185,22 @@ fn link_details() {
     let l = st.link(&s, ee, 11.7);
     assert!(
         l.detail
+            .to_string()
             .ends_with("(last message rejected: zero quaternion)"),
         "{l:?}"
     );
     st.bridge_status = Some((11.5, "error: unknown topic".into()));
     let l = st.link(&s, ee, 11.7);
     assert!(
-        l.detail.ends_with("(bridge: error: unknown topic)"),
+        l.detail
+            .to_string()
+            .ends_with("(bridge: error: unknown topic)"),
         "{l:?}"
     );
     // A base with odometry depends on it.
     assert!(!st.link(&s, Some(Feed::Odometry), 11.0).up);
     st.phase = Phase::Closed;
-    assert_eq!(st.link(&s, None, 12.0).detail, "closed");
+    assert_eq!(st.link(&s, None, 12.0).detail.to_string(), "closed");
 }
 
 #[test]

@@ -19,6 +19,9 @@ use crate::geometry::{BaseVelocity, Iso};
 use serde::Serialize;
 use std::time::Instant;
 
+mod link;
+pub use link::{Detail, Link};
+
 /// The console's monotonic clock: seconds since the runtime started. Shared by the control loop
 /// and every back end so stamps are comparable.
 #[derive(Clone, Copy, Debug)]
@@ -44,37 +47,6 @@ impl Clock {
         match instant.checked_duration_since(self.epoch) {
             Some(d) => d.as_secs_f64(),
             None => -(self.epoch.duration_since(instant).as_secs_f64()),
-        }
-    }
-}
-
-/// State of a robot or localisation connection, for the UI and the safety layer.
-#[derive(Clone, Debug, PartialEq, Serialize, schemars::JsonSchema)]
-pub struct Link {
-    /// True when commands get through and feedback is fresh.
-    pub up: bool,
-    /// Back end kind: "sim", "rosbridge", "natnet", ...
-    pub kind: &'static str,
-    /// Short human-readable detail ("connected to ws://…", "reconnecting in 2 s", ...).
-    pub detail: String,
-}
-
-impl Link {
-    /// A link that is up.
-    pub fn up(kind: &'static str, detail: impl Into<String>) -> Self {
-        Link {
-            up: true,
-            kind,
-            detail: detail.into(),
-        }
-    }
-
-    /// A link that is down.
-    pub fn down(kind: &'static str, detail: impl Into<String>) -> Self {
-        Link {
-            up: false,
-            kind,
-            detail: detail.into(),
         }
     }
 }
