@@ -23,7 +23,7 @@ use crate::control::Controller;
 use crate::control::safety::{OperatorCommand, OperatorInput};
 use crate::control::{Event, Stamped};
 use crate::geometry::{Planar, wrap_angle};
-use crate::modes::{Group, bits};
+use crate::modes::Group;
 use crate::sim::{SharedWorld, SimWorld};
 use crate::system::System;
 use serde::Serialize;
@@ -564,7 +564,7 @@ pub fn run_traced(
         }
         if let Some(o) = out.object.as_ref().filter(|o| o.held) {
             metrics.measured_strain_max = metrics.measured_strain_max.max(o.strain);
-            for a in bits(o.grasp) {
+            for a in o.grasp.iter() {
                 if let Some(target) = out.arm_targets[a] {
                     let margin = system.arms[a].reach.margin(&target.translation.vector);
                     metrics.min_reach_margin = metrics.min_reach_margin.min(margin);

@@ -19,6 +19,7 @@ pub mod natnet;
 pub mod protocol;
 pub mod ros;
 pub mod runtime;
+pub mod sets;
 pub mod sim;
 pub mod system;
 pub mod web;

@@ -2,7 +2,7 @@
 //!
 //! A mode is a group plus its target set. Counts are computed in closed form with exact `u128`
 //! arithmetic (Equation (1) for up to 64 arms and 64 bases); modes are never listed to be counted.
-//! Target sets of several parts are 64-bit masks (bit `i` = arm or base `i`).
+//! Target sets of several parts are [`ArmSet`]s and [`BaseSet`]s (bit `i` = arm or base `i`).
 //!
 //! Fixed order of modes (the cycle order, and what `--list` prints):
 //! groups 1 to 6; inside group 1 the arms in config order then the bases in config order; inside
@@ -11,6 +11,7 @@
 //! {0,2}, {1,2}, {0,1,2}). Cycling a target wraps inside its group; cycling a group skips groups
 //! with no possible target and wraps from 6 to 1.
 
+use crate::sets::{ArmSet, BaseSet, Set};
 use crate::system::{MAX_PARTS, Part, System};
 use serde::{Deserialize, Serialize};
 
@@ -340,12 +341,12 @@ pub enum Target {
     Part(Part),
     /// Groups 2 and 3: one base.
     Base(usize),
-    /// Group 4: a set of at least two arms (bit i = arm i).
-    Arms(u64),
+    /// Group 4: a set of at least two arms.
+    Arms(ArmSet),
     /// Groups 5 and 6: a set of at least two bases and its leader (a member of the set).
     Bases {
-        /// Bit i = base i.
-        mask: u64,
+        /// The bases, leader included.
+        members: BaseSet,
         /// The base that takes the operator's velocity; the others follow it.
         leader: usize,
     },
@@ -370,12 +371,12 @@ impl Mode {
         }
     }
 
-    /// Mask of the bases this mode moves (leader and followers).
-    pub fn moving_bases(&self) -> u64 {
+    /// The bases this mode moves (leader and followers).
+    pub fn moving_bases(&self) -> BaseSet {
         match self.target {
-            Target::Part(Part::Base(b)) | Target::Base(b) => 1 << b,
-            Target::Bases { mask, .. } => mask,
-            _ => 0,
+            Target::Part(Part::Base(b)) | Target::Base(b) => BaseSet::single(b),
+            Target::Bases { members, .. } => members,
+            _ => BaseSet::EMPTY,
         }
     }
 
@@ -384,31 +385,17 @@ impl Mode {
         match self.target {
             Target::Part(p) => vec![p],
             Target::Base(b) => vec![Part::Base(b)],
-            Target::Arms(mask) => bits(mask).map(Part::Arm).collect(),
-            Target::Bases { mask, leader } => std::iter::once(Part::Base(leader))
-                .chain(bits(mask).filter(|b| *b != leader).map(Part::Base))
+            Target::Arms(arms) => arms.iter().map(Part::Arm).collect(),
+            Target::Bases { members, leader } => std::iter::once(Part::Base(leader))
+                .chain(members.without(leader).iter().map(Part::Base))
                 .collect(),
         }
     }
 }
 
-/// Indices of the set bits of a mask, ascending.
-pub fn bits(mask: u64) -> impl Iterator<Item = usize> {
-    let mut m = mask;
-    std::iter::from_fn(move || {
-        if m == 0 {
-            None
-        } else {
-            let i = m.trailing_zeros() as usize;
-            m &= m - 1;
-            Some(i)
-        }
-    })
-}
-
 /// Mask of all `k` parts.
-pub fn full_mask(k: usize) -> u64 {
-    if k >= 64 { u64::MAX } else { (1u64 << k) - 1 }
+fn full_mask(k: usize) -> u64 {
+    ArmSet::full(k).bits()
 }
 
 /// Rank of a mask among masks of >= 2 bits in increasing order: masks below it with >= 2 bits.
@@ -449,7 +436,7 @@ pub struct ModeSelector {
     n: usize,
     m: usize,
     mode: Mode,
-    grasp: u64,
+    grasp: ArmSet,
     last: [Option<Target>; 6],
 }
 
@@ -463,7 +450,7 @@ impl ModeSelector {
                 group: Group::Individual,
                 target: Target::Part(Part::Arm(0)),
             },
-            grasp: full_mask(n),
+            grasp: ArmSet::full(n),
             last: [None; 6],
         }
     }
@@ -473,9 +460,9 @@ impl ModeSelector {
         self.mode
     }
 
-    /// The grasp set: the arms that hold the object in groups 2 to 6 (bit i = arm i), chosen by
-    /// the last group-4 selection; all arms until then.
-    pub fn grasp(&self) -> u64 {
+    /// The grasp set: the arms that hold the object in groups 2 to 6, chosen by the last
+    /// group-4 selection; all arms until then.
+    pub fn grasp(&self) -> ArmSet {
         self.grasp
     }
 
@@ -489,7 +476,7 @@ impl ModeSelector {
             Group::BaseObjectFixed | Group::BaseCarriesObject => Target::Base(0),
             Group::Cooperative => Target::Arms(self.grasp),
             Group::BasesCarryObject | Group::BasesObjectFixed => Target::Bases {
-                mask: full_mask(self.m),
+                members: BaseSet::full(self.m),
                 leader: 0,
             },
         }
@@ -497,8 +484,8 @@ impl ModeSelector {
 
     fn enter(&mut self, mode: Mode) {
         self.last[self.mode.group as usize - 1] = Some(self.mode.target);
-        if let Target::Arms(mask) = mode.target {
-            self.grasp = mask;
+        if let Target::Arms(arms) = mode.target {
+            self.grasp = arms;
         }
         self.mode = mode;
     }
@@ -532,14 +519,8 @@ impl ModeSelector {
             Target::Part(Part::Base(j)) if j + 1 < m => Target::Part(Part::Base(j + 1)),
             Target::Part(Part::Base(_)) => Target::Part(Part::Arm(0)),
             Target::Base(j) => Target::Base((j + 1) % m.max(1)),
-            Target::Arms(mask) => Target::Arms(next_mask(mask, n)),
-            Target::Bases { mask, .. } => {
-                let next = next_mask(mask, m);
-                Target::Bases {
-                    mask: next,
-                    leader: next.trailing_zeros() as usize,
-                }
-            }
+            Target::Arms(arms) => Target::Arms(next_set(arms, n)),
+            Target::Bases { members, .. } => bases_led_by_first(next_set(members, m)),
         };
         self.enter(Mode {
             group: self.mode.group,
@@ -611,17 +592,23 @@ fn target_for(group: Group, parts: &[Part], ids: &[String]) -> Result<Target, Mo
         }
         seen |= bit;
     }
-    let arms = || -> Option<u64> {
-        parts.iter().try_fold(0u64, |m, p| match p {
-            Part::Arm(i) => Some(m | 1 << i),
-            Part::Base(_) => None,
-        })
+    let arms = || -> Option<ArmSet> {
+        parts
+            .iter()
+            .map(|p| match p {
+                Part::Arm(i) => Some(*i),
+                Part::Base(_) => None,
+            })
+            .collect()
     };
-    let bases = || -> Option<u64> {
-        parts.iter().try_fold(0u64, |m, p| match p {
-            Part::Base(i) => Some(m | 1 << i),
-            Part::Arm(_) => None,
-        })
+    let bases = || -> Option<BaseSet> {
+        parts
+            .iter()
+            .map(|p| match p {
+                Part::Base(i) => Some(*i),
+                Part::Arm(_) => None,
+            })
+            .collect()
     };
     match group {
         Group::Individual => match parts {
@@ -633,12 +620,12 @@ fn target_for(group: Group, parts: &[Part], ids: &[String]) -> Result<Target, Mo
             _ => Err(bad("exactly one base")),
         },
         Group::Cooperative => match arms() {
-            Some(mask) if mask.count_ones() >= 2 => Ok(Target::Arms(mask)),
+            Some(arms) if arms.len() >= 2 => Ok(Target::Arms(arms)),
             _ => Err(bad("two or more arms")),
         },
         Group::BasesCarryObject | Group::BasesObjectFixed => match (bases(), parts.first()) {
-            (Some(mask), Some(Part::Base(leader))) if mask.count_ones() >= 2 => Ok(Target::Bases {
-                mask,
+            (Some(members), Some(Part::Base(leader))) if members.len() >= 2 => Ok(Target::Bases {
+                members,
                 leader: *leader,
             }),
             _ => Err(bad("two or more bases (the first listed leads)")),
@@ -652,7 +639,8 @@ fn rank_in_group(n: usize, target: &Target) -> u128 {
         Target::Part(Part::Arm(i)) => i as u128,
         Target::Part(Part::Base(j)) => (n + j) as u128,
         Target::Base(j) => j as u128,
-        Target::Arms(mask) | Target::Bases { mask, .. } => mask_rank(mask),
+        Target::Arms(arms) => mask_rank(arms.bits()),
+        Target::Bases { members, .. } => mask_rank(members.bits()),
     }
 }
 
@@ -677,13 +665,9 @@ pub fn mode_at(n: usize, m: usize, index: u128) -> Option<Mode> {
                 Group::Individual if (rest as usize) < n => Target::Part(Part::Arm(rest as usize)),
                 Group::Individual => Target::Part(Part::Base(rest as usize - n)),
                 Group::BaseObjectFixed | Group::BaseCarriesObject => Target::Base(rest as usize),
-                Group::Cooperative => Target::Arms(mask_unrank(rest)?),
+                Group::Cooperative => Target::Arms(ArmSet::from_bits(mask_unrank(rest)?)),
                 Group::BasesCarryObject | Group::BasesObjectFixed => {
-                    let mask = mask_unrank(rest)?;
-                    Target::Bases {
-                        mask,
-                        leader: mask.trailing_zeros() as usize,
-                    }
+                    bases_led_by_first(BaseSet::from_bits(mask_unrank(rest)?))
                 }
             };
             return Some(Mode { group: g, target });
@@ -703,16 +687,26 @@ pub fn iter_modes(n: usize, m: usize) -> impl Iterator<Item = Mode> {
                     .chain((0..m).map(|j| Target::Part(Part::Base(j)))),
             ),
             Group::BaseObjectFixed | Group::BaseCarriesObject => Box::new((0..m).map(Target::Base)),
-            Group::Cooperative => Box::new(masks(n).map(Target::Arms)),
+            Group::Cooperative => Box::new(masks(n).map(|a| Target::Arms(ArmSet::from_bits(a)))),
             Group::BasesCarryObject | Group::BasesObjectFixed => {
-                Box::new(masks(m).map(|mask| Target::Bases {
-                    mask,
-                    leader: mask.trailing_zeros() as usize,
-                }))
+                Box::new(masks(m).map(|b| bases_led_by_first(BaseSet::from_bits(b))))
             }
         };
         singles.map(move |target| Mode { group: g, target })
     })
+}
+
+/// The set after `set` in the fixed order of sets of >= 2 of `k` members, wrapping.
+fn next_set<K>(set: Set<K>, k: usize) -> Set<K> {
+    Set::from_bits(next_mask(set.bits(), k))
+}
+
+/// A base set led by its lowest-numbered member (the default leader).
+fn bases_led_by_first(members: BaseSet) -> Target {
+    Target::Bases {
+        members,
+        leader: members.iter().next().unwrap_or(0),
+    }
 }
 
 /// Masks of >= 2 of `k` bits in increasing order.
@@ -853,7 +847,7 @@ mod tests {
         // Far into a huge system.
         let mode = Mode {
             group: Group::Cooperative,
-            target: Target::Arms(u64::MAX),
+            target: Target::Arms(ArmSet::from_bits(u64::MAX)),
         };
         let (i, _) = position(64, 64, &mode);
         assert_eq!(mode_at(64, 64, i), Some(mode));
@@ -952,22 +946,22 @@ reach = { max_radius = 0.7 }
         assert_eq!(describe(&s, &m).targets, vec!["dingo.base", "husky.base"]);
         sel.select(&s, 4, &ids(&["dingo.arm", "husky.arm"]))
             .expect("valid");
-        assert_eq!(sel.grasp(), 0b11);
+        assert_eq!(sel.grasp(), ArmSet::from_bits(0b11));
     }
 
     #[test]
     fn mask_cycle_wraps() {
         let mut sel = ModeSelector::new(3, 0);
         sel.cycle_group(); // group 4 at the grasp set (all three arms)
-        assert_eq!(sel.mode().target, Target::Arms(0b111));
+        assert_eq!(sel.mode().target, Target::Arms(ArmSet::from_bits(0b111)));
         let order: Vec<Target> = (0..4).map(|_| sel.cycle_target().target).collect();
         assert_eq!(
             order,
             vec![
-                Target::Arms(0b011),
-                Target::Arms(0b101),
-                Target::Arms(0b110),
-                Target::Arms(0b111)
+                Target::Arms(ArmSet::from_bits(0b011)),
+                Target::Arms(ArmSet::from_bits(0b101)),
+                Target::Arms(ArmSet::from_bits(0b110)),
+                Target::Arms(ArmSet::from_bits(0b111))
             ]
         );
         // 64 arms: the last mask wraps to the first.

@@ -16,6 +16,7 @@ use crate::control::{
     ArmFeedback, BaseFeedback, Controller, Event, Stamped, TickInput, TickOutput,
 };
 use crate::geometry::{BaseVelocity, Iso};
+use crate::sets::ArmSet;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -96,7 +97,7 @@ pub trait PoseSource: Send {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectTruth {
     /// The arms holding it.
-    pub grasp: u64,
+    pub grasp: ArmSet,
     /// True object frame (from the true EEs).
     pub world_from_object: Iso,
     /// Largest change of a pairwise true EE distance since the grasp began, metres.
@@ -113,7 +114,7 @@ pub trait Steppable: Send {
     fn advance(&mut self, now: f64);
     /// Hears what the controller decided on this tick. The simulator takes the held grasp
     /// (`grasp`, `None` when nothing is held) from it to measure the object's true strain.
-    fn after_tick(&mut self, _grasp: Option<u64>) {}
+    fn after_tick(&mut self, _grasp: Option<ArmSet>) {}
     /// The ground truth of the held object, if this back end knows it.
     fn object_truth(&self) -> Option<ObjectTruth> {
         None

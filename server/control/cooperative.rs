@@ -12,7 +12,8 @@ use super::object::{GraspError, HeldObject, pairwise};
 use super::step::Planner;
 use super::{Controller, Freeze, Measured, TickOutput, planar_gap};
 use crate::geometry::{Iso, Planar, Twist, apply_twist};
-use crate::modes::{Group, Mode, bits};
+use crate::modes::{Group, Mode};
+use crate::sets::ArmSet;
 use crate::system::Part;
 use nalgebra::Vector3;
 use std::sync::Arc;
@@ -56,7 +57,7 @@ impl Controller {
         &mut self,
         m: &Measured,
         mode: Mode,
-        grasp: u64,
+        grasp: ArmSet,
         active: bool,
         axes: [f64; 6],
         now: f64,
@@ -195,15 +196,15 @@ impl Controller {
 
     /// Freezes for everything the mode needs that is missing: a base's localisation or link, a
     /// grasping arm's link or feedback.
-    fn check_needs(&self, m: &Measured, mode: Mode, grasp: u64, out: &mut TickOutput) {
+    fn check_needs(&self, m: &Measured, mode: Mode, grasp: ArmSet, out: &mut TickOutput) {
         let sys = Arc::clone(&self.system);
         let mut needed = mode.moving_bases();
-        for a in bits(grasp) {
+        for a in grasp.iter() {
             if let Some(b) = sys.arms[a].base() {
-                needed |= 1 << b;
+                needed.insert(b);
             }
         }
-        for b in bits(needed) {
+        for b in needed.iter() {
             if !m.base_link_ok[b] {
                 out.freeze.push(Freeze::LinkDown(Part::Base(b)));
             } else if m.world_from_base[b].is_none() {
@@ -211,7 +212,7 @@ impl Controller {
                 out.tracking_ok = false;
             }
         }
-        for a in bits(grasp) {
+        for a in grasp.iter() {
             if !m.arm_link_ok[a] {
                 out.freeze.push(Freeze::LinkDown(Part::Arm(a)));
             } else if m.mount_from_ee[a].is_none() {
@@ -225,11 +226,12 @@ impl Controller {
     fn ensure_object(
         &mut self,
         m: &Measured,
-        grasp: u64,
+        grasp: ArmSet,
         out: &mut TickOutput,
     ) -> Option<HeldObject> {
         if self.object.is_none() {
-            let unsettled: Vec<usize> = bits(grasp)
+            let unsettled: Vec<usize> = grasp
+                .iter()
                 .filter_map(|a| self.system.arms[a].base())
                 .filter(|b| !m.settled[*b])
                 .collect();
@@ -239,7 +241,8 @@ impl Controller {
                 out.freeze.dedup();
                 return None;
             }
-            let ees: Vec<(usize, Iso)> = bits(grasp)
+            let ees: Vec<(usize, Iso)> = grasp
+                .iter()
                 .filter_map(|a| Some((a, m.world_from_mount[a]? * m.mount_from_ee[a]?)))
                 .collect();
             match HeldObject::establish(grasp, &ees) {
@@ -292,18 +295,25 @@ impl Controller {
     /// it moves and the ones carrying grasping arms) to have stopped from what earlier modes
     /// commanded: a base still coasting into a new mode would drag the object (or its arm)
     /// along a path no prediction of this mode made. Returns whether they are at rest.
-    fn guard_coasting(&mut self, mode: Mode, grasp: u64, now: f64, out: &mut TickOutput) -> bool {
+    fn guard_coasting(
+        &mut self,
+        mode: Mode,
+        grasp: ArmSet,
+        now: f64,
+        out: &mut TickOutput,
+    ) -> bool {
         if !self.coast_guard {
             return true;
         }
         let sys = Arc::clone(&self.system);
         let mut involved = mode.moving_bases();
-        for a in bits(grasp) {
+        for a in grasp.iter() {
             if let Some(b) = sys.arms[a].base() {
-                involved |= 1 << b;
+                involved.insert(b);
             }
         }
-        let moving: Vec<usize> = bits(involved)
+        let moving: Vec<usize> = involved
+            .iter()
             .filter(|b| {
                 let d = &sys.bases[*b].dynamics;
                 let log = &self.logs[*b];
@@ -339,7 +349,9 @@ impl Controller {
         let Some(wl) = m.world_from_base[l].map(|p| Planar::from_pose(&p)) else {
             return;
         };
-        let followers = bits(mode.moving_bases())
+        let followers = mode
+            .moving_bases()
+            .iter()
             .filter(|b| *b != l)
             .filter_map(|b| {
                 let wf = Planar::from_pose(&m.world_from_base[b]?);

@@ -36,7 +36,8 @@ pub mod step;
 
 use crate::config::{ControlConfig, FilterConfig};
 use crate::geometry::{AxesFrame, BaseVelocity, Iso, Planar, Twist, apply_twist, move_base};
-use crate::modes::{Group, Mode, ModeError, ModeSelector, bits};
+use crate::modes::{Group, Mode, ModeError, ModeSelector};
+use crate::sets::ArmSet;
 use crate::system::{Part, System};
 use dynamics::CommandLog;
 use filter::PoseFilter;
@@ -196,7 +197,7 @@ pub struct ObjectStatus {
     /// How that compares with the guard's thresholds.
     pub strain_level: StrainLevel,
     /// The grasp set (bit i = arm i).
-    pub grasp: u64,
+    pub grasp: ArmSet,
 }
 
 /// What the controller decided on one tick.
@@ -348,7 +349,7 @@ impl Controller {
     }
 
     /// The current grasp set.
-    pub fn grasp(&self) -> u64 {
+    pub fn grasp(&self) -> ArmSet {
         self.modes.grasp()
     }
 
@@ -730,11 +731,8 @@ impl Controller {
     fn release_if_grasping(&mut self, part: Part) {
         let grasp = self.modes.grasp();
         let touches = match part {
-            Part::Arm(i) => grasp & (1 << i) != 0,
-            Part::Base(j) => self.system.bases[j]
-                .arms
-                .iter()
-                .any(|a| grasp & (1 << a) != 0),
+            Part::Arm(i) => grasp.contains(i),
+            Part::Base(j) => self.system.bases[j].arms.iter().any(|a| grasp.contains(*a)),
         };
         if touches {
             self.object = None;
@@ -821,10 +819,11 @@ impl Controller {
 
     fn object_status(&self, m: &Measured) -> Option<ObjectStatus> {
         let grasp = self.modes.grasp();
-        let ees: Vec<(usize, Iso)> = bits(grasp)
+        let ees: Vec<(usize, Iso)> = grasp
+            .iter()
             .filter_map(|a| Some((a, m.world_from_mount[a]? * m.mount_from_ee[a]?)))
             .collect();
-        let complete = ees.len() == grasp.count_ones() as usize;
+        let complete = ees.len() == grasp.len();
         match &self.object {
             Some(o) => {
                 let strain = if complete && o.grasp == grasp {

@@ -10,7 +10,7 @@
 //! paper's Eqs. 10-14).
 
 use crate::geometry::{Iso, up};
-use crate::modes::bits;
+use crate::sets::ArmSet;
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// Smallest EE separation that defines an object, metres.
@@ -24,7 +24,7 @@ pub struct HeldObject {
     /// Sphere diameter, metres.
     pub diameter: f64,
     /// The arms holding it (bit i = arm i).
-    pub grasp: u64,
+    pub grasp: ArmSet,
     /// Each grasping arm's EE in the object frame (`G_i`), in arm order.
     pub object_from_ee: Vec<(usize, Iso)>,
     /// Pairwise EE distances at establishment, for the strain, in `(i, j)` order of the grasp.
@@ -90,7 +90,7 @@ fn orthogonal_to(v: &Vector3<f64>, axis: &Vector3<f64>) -> Option<Vector3<f64>> 
 
 impl HeldObject {
     /// Establishes the object from the world EE poses of the grasp set's arms (arm order).
-    pub fn establish(grasp: u64, world_from_ee: &[(usize, Iso)]) -> Result<Self, GraspError> {
+    pub fn establish(grasp: ArmSet, world_from_ee: &[(usize, Iso)]) -> Result<Self, GraspError> {
         let positions: Vec<(usize, Vector3<f64>)> = world_from_ee
             .iter()
             .map(|(i, p)| (*i, p.translation.vector))
@@ -131,7 +131,7 @@ impl HeldObject {
 
     /// Arms of the grasp in order.
     pub fn arms(&self) -> impl Iterator<Item = usize> {
-        bits(self.grasp)
+        self.grasp.iter()
     }
 }
 
@@ -159,8 +159,11 @@ mod tests {
     #[test]
     fn two_arm_frame_follows_the_design() {
         // EE 1 at +y, EE 2 at -y: y axis from the second to the first, z up, x = y × z = +x.
-        let obj = HeldObject::establish(0b11, &[(0, at(1.0, 0.3, 0.5)), (1, at(1.0, -0.3, 0.5))])
-            .expect("ok");
+        let obj = HeldObject::establish(
+            ArmSet::from_bits(0b11),
+            &[(0, at(1.0, 0.3, 0.5)), (1, at(1.0, -0.3, 0.5))],
+        )
+        .expect("ok");
         assert!((obj.diameter - 0.6).abs() < 1e-12);
         let r = obj.world_from_object.rotation;
         assert!((r * Vector3::y() - Vector3::y()).norm() < 1e-12);
@@ -173,8 +176,11 @@ mod tests {
 
     #[test]
     fn vertical_and_coincident_grasps() {
-        let obj = HeldObject::establish(0b11, &[(0, at(0.0, 0.0, 1.0)), (1, at(0.0, 0.0, 0.0))])
-            .expect("vertical is fine");
+        let obj = HeldObject::establish(
+            ArmSet::from_bits(0b11),
+            &[(0, at(0.0, 0.0, 1.0)), (1, at(0.0, 0.0, 0.0))],
+        )
+        .expect("vertical is fine");
         assert!(
             obj.world_from_object
                 .rotation
@@ -183,7 +189,10 @@ mod tests {
                 .all(|v| v.is_finite())
         );
         assert_eq!(
-            HeldObject::establish(0b11, &[(0, at(0.0, 0.0, 0.0)), (1, at(0.0, 0.0, 0.0005))]),
+            HeldObject::establish(
+                ArmSet::from_bits(0b11),
+                &[(0, at(0.0, 0.0, 0.0)), (1, at(0.0, 0.0, 0.0005))]
+            ),
             Err(GraspError::Coincident(0, 1))
         );
     }
@@ -195,7 +204,7 @@ mod tests {
             let ees: Vec<(usize, Iso)> = pts.iter().enumerate()
                 .map(|(i, (x, y, z, a))| (i, Iso::from_parts(Translation3::new(*x, *y, *z), rotation_rpy(*a, -*a, 0.5 * *a))))
                 .collect();
-            let grasp = (1u64 << ees.len()) - 1;
+            let grasp = ArmSet::full(ees.len());
             match HeldObject::establish(grasp, &ees) {
                 Ok(obj) => {
                     let r = obj.world_from_object.rotation.to_rotation_matrix();

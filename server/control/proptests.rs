@@ -7,7 +7,7 @@ use super::safety::{OperatorCommand, OperatorInput};
 use super::{Controller, Event, TickOutput};
 use crate::config::{ControlConfig, FilterConfig};
 use crate::geometry::{Iso, Planar, distance, wrap_angle};
-use crate::modes::bits;
+use crate::sets::ArmSet;
 use crate::system::System;
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -157,8 +157,9 @@ impl Run {
     }
 
     /// World-frame EE targets of the grasp set on this tick (from the same tick's base poses).
-    fn world_targets(&self, out: &TickOutput, grasp: u64) -> Vec<Vector3<f64>> {
-        bits(grasp)
+    fn world_targets(&self, out: &TickOutput, grasp: ArmSet) -> Vec<Vector3<f64>> {
+        grasp
+            .iter()
             .filter_map(|a| {
                 Some(
                     (self.world_from_mount(a, &out.world_from_base)? * out.arm_targets[a]?)
@@ -187,7 +188,7 @@ proptest! {
     #[test]
     fn invariants_hold_on_every_tick(spec in spec(), actions in actions()) {
         let mut run = Run::new(&spec);
-        let mut rest: Option<(u64, Vec<f64>)> = None;
+        let mut rest: Option<(ArmSet, Vec<f64>)> = None;
         let mut prev_zero = false;
         for action in &actions {
             let mut events = Vec::new();
@@ -334,7 +335,10 @@ proptest! {
             }
             if group >= 5 {
                 let wl = Planar::from_pose(&wl);
-                let rel: Vec<Planar> = bits(out.mode.moving_bases())
+                let rel: Vec<Planar> = out
+                    .mode
+                    .moving_bases()
+                    .iter()
                     .filter(|b| *b != leader)
                     .filter_map(|b| out.formation_targets[b].map(|d| wl.inverse().compose(d)))
                     .collect();

@@ -28,7 +28,8 @@ use super::limits::{Limit, LimitKind, bisect, cap_velocity, largest_feasible, li
 use super::object::HeldObject;
 use crate::config::ControlConfig;
 use crate::geometry::{AxesFrame, BaseVelocity, Iso, Planar, Twist, apply_twist, move_base};
-use crate::modes::{Group, bits};
+use crate::modes::Group;
+use crate::sets::BaseSet;
 use crate::system::{Part, System};
 use nalgebra::Rotation2;
 
@@ -158,17 +159,17 @@ impl Planner<'_> {
 
     /// Base indices the prediction follows: the moving ones and every one carrying a grasping
     /// arm (it may still be coasting).
-    fn predicted_bases(&self) -> u64 {
-        let mut set = 0u64;
+    fn predicted_bases(&self) -> BaseSet {
+        let mut set = BaseSet::EMPTY;
         if let Some(l) = self.leader {
-            set |= 1 << l;
+            set.insert(l);
         }
         for f in self.followers {
-            set |= 1 << f.base;
+            set.insert(f.base);
         }
         for (a, _) in &self.object.object_from_ee {
             if let Some(b) = self.system.arms[*a].base() {
-                set |= 1 << b;
+                set.insert(b);
             }
         }
         set
@@ -257,13 +258,14 @@ impl Planner<'_> {
         let hold = self.config.reach_lookahead_s.max(self.dt);
         let predicted = self.predicted_bases();
         let horizon = hold
-            + bits(predicted)
+            + predicted
+                .iter()
                 .map(|b| self.dynamics(b).settle_time())
                 .fold(0.0, f64::max);
         paths.resize_with(sys.m(), Vec::new);
         for (b, path) in paths.iter_mut().enumerate() {
             path.clear();
-            if predicted & (1 << b) != 0 {
+            if predicted.contains(b) {
                 coast(
                     self.dynamics(b),
                     &self.logs[b],

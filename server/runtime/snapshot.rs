@@ -8,12 +8,13 @@
 use crate::backend::{Link, ObjectTruth, Odometry};
 use crate::control::{Freeze, TickOutput};
 use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
-use crate::modes::{bits, describe};
+use crate::modes::describe;
 use crate::protocol::state::{
     ArmState, BaseState, Clients, FormationError, FreezeCode, FreezeState, LimitState, ModeState,
     ObjectAxes, ObjectState, Pose, Robot, Safety, State, StrainSource,
 };
 pub use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
+use crate::sets::ArmSet;
 use crate::system::System;
 
 /// Everything one tick produced, for the stream.
@@ -114,8 +115,8 @@ impl Snapshot {
     pub fn state<'a>(&'a self, system: &'a System, seq: u64, observers: usize) -> State<'a> {
         let out = &self.output;
         let info = describe(system, &out.mode);
-        let arms_of = |mask: u64| {
-            bits(mask)
+        let arms_of = |arms: ArmSet| {
+            arms.iter()
                 .map(|a| system.arms[a].id.clone())
                 .collect::<Vec<_>>()
         };
@@ -134,7 +135,7 @@ impl Snapshot {
                 .then(|| out.mode.leader())
                 .flatten()
                 .map(|b| system.bases[b].id.clone()),
-            grasp: arms_of(out.object.as_ref().map_or(0, |o| o.grasp)),
+            grasp: arms_of(out.object.as_ref().map_or(ArmSet::EMPTY, |o| o.grasp)),
         };
         let robots = system
             .units

@@ -31,7 +31,7 @@ use crate::config::SimPlan;
 use crate::control::Stamped;
 use crate::control::object::{object_frame, pairwise};
 use crate::geometry::{BaseVelocity, Iso};
-use crate::modes::bits;
+use crate::sets::ArmSet;
 use crate::system::System;
 use mocap::MocapModel;
 use nalgebra::Vector3;
@@ -53,7 +53,7 @@ pub struct SimWorld {
     bases: Vec<SimBaseState>,
     arms: Vec<SimArmState>,
     mocap: MocapModel,
-    grasp: Option<(u64, Vec<f64>)>,
+    grasp: Option<(ArmSet, Vec<f64>)>,
     object: Option<ObjectTruth>,
     rng: ChaCha8Rng,
 }
@@ -132,7 +132,7 @@ impl SimWorld {
 
     /// Tells the simulator which arms hold the object (`None`: nothing is held). A new grasp
     /// records the true EE distances the strain is measured from.
-    pub fn set_grasp(&mut self, grasp: Option<u64>) {
+    pub fn set_grasp(&mut self, grasp: Option<ArmSet>) {
         match (grasp, &self.grasp) {
             (None, _) => {
                 self.grasp = None;
@@ -166,9 +166,10 @@ impl SimWorld {
         }
     }
 
-    fn ee_positions(&self, grasp: u64) -> Vec<Vector3<f64>> {
+    fn ee_positions(&self, grasp: ArmSet) -> Vec<Vector3<f64>> {
         // Every arm of the system is simulated, so every pose is known.
-        bits(grasp)
+        grasp
+            .iter()
             .filter_map(|a| Some(self.world_from_ee(a)?.translation.vector))
             .collect()
     }
@@ -184,7 +185,7 @@ impl SimWorld {
             .zip(rest)
             .map(|(d, d0)| (d - d0).abs())
             .fold(0.0, f64::max);
-        let indexed: Vec<(usize, Vector3<f64>)> = bits(grasp).zip(p).collect();
+        let indexed: Vec<(usize, Vector3<f64>)> = grasp.iter().zip(p).collect();
         let Ok((world_from_object, _)) = object_frame(&indexed) else {
             return;
         };
@@ -355,7 +356,7 @@ impl Steppable for SimStepper {
         self.world.lock().advance(now);
     }
 
-    fn after_tick(&mut self, grasp: Option<u64>) {
+    fn after_tick(&mut self, grasp: Option<ArmSet>) {
         self.world.lock().set_grasp(grasp);
     }
 
@@ -506,7 +507,7 @@ reach = { shoulder = [0, 0, 0.1], max_radius = 0.8 }
     fn strain_measures_change_of_ee_distance() {
         let (_, mut w) = world();
         w.advance(0.01);
-        w.set_grasp(Some(0b11));
+        w.set_grasp(Some(ArmSet::from_bits(0b11)));
         assert!(w.object().expect("held").strain < 1e-12);
         let mut target = w.arms[0].mount_from_ee;
         target.translation.vector.x -= 0.05;
