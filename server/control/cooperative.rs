@@ -8,8 +8,9 @@
 //! is sent; evolve the object; and give every grasping arm its target by the one rule.
 
 use super::formation::Follower;
+use super::limits::Limit;
 use super::object::{GraspError, HeldObject, pairwise};
-use super::step::Planner;
+use super::step::{Plan, Planner};
 use super::{Controller, Freeze, Measured, TickOutput, planar_gap};
 use crate::geometry::{Iso, Planar, Twist, apply_twist};
 use crate::modes::{Group, Mode};
@@ -51,7 +52,93 @@ pub(super) fn measured_strain(object: &HeldObject, ees: &[(usize, Iso)]) -> (f64
 }
 
 impl Controller {
-    /// Groups 2-6: every grasping arm follows the object; the object and bases move per group.
+    /// The operator's request this tick: the leader's base velocity and (group 4) the
+    /// object's twist, both zero unless motion is allowed.
+    fn request(
+        &self,
+        mode: Mode,
+        active: bool,
+        axes: [f64; 6],
+        limits: &mut Vec<Limit>,
+    ) -> (crate::geometry::BaseVelocity, Twist) {
+        let s = &self.config.speeds;
+        let request = match mode.leader() {
+            Some(l) if active => self.base_request(l, axes, limits),
+            _ => crate::geometry::BaseVelocity::ZERO,
+        };
+        let twist = if mode.group == Group::Cooperative && active {
+            Twist {
+                linear: Vector3::new(axes[0], axes[1], axes[2]) * s.object_linear,
+                angular: Vector3::new(axes[3], axes[4], axes[5]) * s.object_angular,
+            }
+        } else {
+            Twist::zero()
+        };
+        (request, twist)
+    }
+
+    /// Where the object is this tick before it moves: it rides with the leader in groups 3
+    /// and 5, from where it was when the motion started — and stays with the leader after a
+    /// stop too, while the leader coasts to rest (that is the stop the limits predicted).
+    fn carried_object(
+        &mut self,
+        mode: Mode,
+        at_rest: bool,
+        leader_now: Option<Iso>,
+        object: &HeldObject,
+    ) -> Iso {
+        let carrying = matches!(
+            mode.group,
+            Group::BaseCarriesObject | Group::BasesCarryObject
+        );
+        if carrying
+            && at_rest
+            && self.carry.is_none()
+            && let Some(wl) = leader_now
+        {
+            self.carry = Some(wl.inverse() * object.world_from_object);
+        }
+        match (self.carry, leader_now) {
+            (Some(lo), Some(wl)) if carrying => wl * lo,
+            _ => object.world_from_object,
+        }
+    }
+
+    /// Takes the step's plan into the output (limits, margins, step scale, base commands),
+    /// and updates the followers: their new integrals, desired poses and errors.
+    fn apply_plan(
+        &mut self,
+        m: &Measured,
+        plan: &Plan,
+        asked: bool,
+        leader_now: Option<Iso>,
+        out: &mut TickOutput,
+    ) {
+        out.limits.extend(plan.limits.iter().copied());
+        out.stop_margins = plan.stop_margins.clone();
+        if asked {
+            out.step_scale = plan.alpha;
+        }
+        out.base_commands = plan.commands.clone();
+        out.moving = (asked && plan.alpha > 0.0) || out.base_commands.iter().any(|c| !c.is_zero());
+        let Some(formation) = self.formation.as_mut() else {
+            return;
+        };
+        for (f, i) in formation.iter_mut().zip(&plan.integrals) {
+            f.integral = *i;
+        }
+        if let Some(wl) = leader_now.map(|p| Planar::from_pose(&p)) {
+            for f in formation.iter() {
+                let desired = f.desired(wl);
+                out.formation_targets[f.base] = Some(desired);
+                out.formation_errors[f.base] =
+                    m.world_from_base[f.base].map(|p| planar_gap(desired, Planar::from_pose(&p)));
+            }
+        }
+    }
+
+    /// Groups 2-6 on one tick: checks and guards, the request, the step's plan under every
+    /// limit, then the object moves per group and every grasping arm follows it.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn cooperative(
         &mut self,
@@ -86,43 +173,11 @@ impl Controller {
             self.capture_formation(m, mode);
         }
 
-        // The request.
         let leader = mode.leader();
         let active = active && strain_ok && at_rest;
-        let s = &self.config.speeds;
-        let request = match leader {
-            Some(l) if active => self.base_request(l, axes, &mut out.limits),
-            _ => crate::geometry::BaseVelocity::ZERO,
-        };
-        let twist = if mode.group == Group::Cooperative && active {
-            Twist {
-                linear: Vector3::new(axes[0], axes[1], axes[2]) * s.object_linear,
-                angular: Vector3::new(axes[3], axes[4], axes[5]) * s.object_angular,
-            }
-        } else {
-            Twist::zero()
-        };
-
-        // The object rides with the leader in groups 3 and 5, from where it was when the
-        // motion started.
-        let carrying = matches!(
-            mode.group,
-            Group::BaseCarriesObject | Group::BasesCarryObject
-        );
-        // It stays with the leader after a stop too, while the leader coasts to rest: that is
-        // the stop the limits predicted.
+        let (request, twist) = self.request(mode, active, axes, &mut out.limits);
         let leader_now = leader.and_then(|l| m.world_from_base[l]);
-        if carrying
-            && at_rest
-            && self.carry.is_none()
-            && let Some(wl) = leader_now
-        {
-            self.carry = Some(wl.inverse() * object.world_from_object);
-        }
-        let world_from_object = match (self.carry, leader_now) {
-            (Some(lo), Some(wl)) if carrying => wl * lo,
-            _ => object.world_from_object,
-        };
+        let world_from_object = self.carried_object(mode, at_rest, leader_now, &object);
 
         let followers = self.formation.clone().unwrap_or_default();
         let plan = Planner {
@@ -152,29 +207,8 @@ impl Controller {
         } else {
             1.0
         };
-        out.limits.extend(plan.limits.iter().copied());
-        out.stop_margins = plan.stop_margins.clone();
         let asked = !request.is_zero() || !twist.is_zero();
-        if asked {
-            out.step_scale = plan.alpha;
-        }
-        out.base_commands = plan.commands.clone();
-        out.moving = (asked && plan.alpha > 0.0) || out.base_commands.iter().any(|c| !c.is_zero());
-
-        // Followers: their new integrals, desired poses and errors.
-        if let Some(formation) = self.formation.as_mut() {
-            for (f, i) in formation.iter_mut().zip(&plan.integrals) {
-                f.integral = *i;
-            }
-            if let Some(wl) = leader_now.map(|p| Planar::from_pose(&p)) {
-                for f in formation.iter() {
-                    let desired = f.desired(wl);
-                    out.formation_targets[f.base] = Some(desired);
-                    out.formation_errors[f.base] = m.world_from_base[f.base]
-                        .map(|p| planar_gap(desired, Planar::from_pose(&p)));
-                }
-            }
-        }
+        self.apply_plan(m, &plan, asked, leader_now, out);
 
         // Evolve the object, then the one rule for every grasping arm.
         let world_from_object = if mode.group == Group::Cooperative {

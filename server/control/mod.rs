@@ -228,7 +228,8 @@ pub struct TickOutput {
     pub step_scale: f64,
     /// The object (held, or a preview of what would be established).
     pub object: Option<ObjectStatus>,
-    /// Per base: the pose used this tick (calibrated, filtered, predicted to now), if fresh.
+    /// Per base: the pose used this tick (calibrated, filtered, predicted to now); `None` when
+    /// it had no fresh one (the snapshot keeps the last known pose for display).
     pub world_from_base: Vec<Option<Iso>>,
     /// Per base: its estimated body velocity (from the pose filter; the dynamics model's when
     /// the filter is off).

@@ -205,7 +205,7 @@ fn ticks(
         stats.last_tick_ms = elapsed;
         stats.max_tick_ms = stats.max_tick_ms.max(elapsed);
         let snapshot = Snapshot {
-            world_from_base: last_world_from_base.clone(),
+            last_world_from_base: last_world_from_base.clone(),
             mount_from_ee: mount_from_ee.iter().map(|s| s.map(|s| s.pose)).collect(),
             odometry: backends.bases.iter().map(|b| b.odometry()).collect(),
             localisation: backends.poses.link(now),

@@ -184,7 +184,7 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
     let down = || crate::backend::Link::down("none", "starting");
     Snapshot {
         output,
-        world_from_base: vec![None; m],
+        last_world_from_base: vec![None; m],
         mount_from_ee: vec![None; n],
         base_links: (0..m).map(|_| down()).collect(),
         arm_links: (0..n).map(|_| down()).collect(),

@@ -22,8 +22,9 @@ use crate::system::System;
 pub struct Snapshot {
     /// The controller's output.
     pub output: TickOutput,
-    /// Per base: last known pose (the current one when fresh), for display.
-    pub world_from_base: Vec<Option<Iso>>,
+    /// Per base: the last known pose (this tick's when fresh, else the latest before), for
+    /// display. Not [`TickOutput::world_from_base`], which is `None` when this tick had none.
+    pub last_world_from_base: Vec<Option<Iso>>,
     /// Per arm: measured EE in the mount frame.
     pub mount_from_ee: Vec<Option<Iso>>,
     /// Per base: robot link.
@@ -143,7 +144,7 @@ impl Snapshot {
             .map(|u| Robot {
                 id: &u.id,
                 base: u.base.map(|j| BaseState {
-                    pose: self.world_from_base[j].as_ref().map(Pose::of),
+                    pose: self.last_world_from_base[j].as_ref().map(Pose::of),
                     tracked: out.world_from_base[j].is_some(),
                     cmd: out.base_commands[j].to_array(),
                     velocity: self.odometry[j].map(|o| o.velocity.to_array()),
@@ -153,13 +154,13 @@ impl Snapshot {
                         heading: e.heading,
                     }),
                     formation_target: out.formation_targets[j].map(|p| {
-                        let z = self.world_from_base[j].map_or(0.0, |w| w.translation.z);
+                        let z = self.last_world_from_base[j].map_or(0.0, |w| w.translation.z);
                         Pose::of(&p.to_pose(z))
                     }),
                     link: &self.base_links[j],
                 }),
                 arm: u.arm.map(|i| {
-                    let wm = system.arms[i].world_from_mount(|b| self.world_from_base[b]);
+                    let wm = system.arms[i].world_from_mount(|b| self.last_world_from_base[b]);
                     let target = out.arm_targets[i];
                     ArmState {
                         ee: wm
