@@ -22,7 +22,7 @@ use std::time::Duration;
 
 /// The state of a standard-layout pad, device-independent: what the mapping reads.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PadState {
+pub(crate) struct PadState {
     /// Left stick x, right = +1.
     pub left_x: f64,
     /// Left stick y, up = +1.
@@ -41,7 +41,7 @@ pub struct PadState {
 
 /// Buttons of the standard layout.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Buttons {
+pub(crate) struct Buttons {
     /// A / cross (south).
     pub a: bool,
     /// B / circle (east).
@@ -68,7 +68,7 @@ pub struct Buttons {
 
 /// Turns pad states into commands and button-press events, with the default layout.
 #[derive(Clone, Debug)]
-pub struct Mapper {
+pub(crate) struct Mapper {
     deadzone: f64,
     /// Speed scale, 0.1 to 1, changed with the D-pad.
     pub scale: f64,
@@ -88,7 +88,7 @@ fn stick(x: f64, y: f64, deadzone: f64) -> (f64, f64) {
 
 impl Mapper {
     /// A mapper with this stick deadzone.
-    pub fn new(deadzone: f64) -> Self {
+    pub(crate) fn new(deadzone: f64) -> Self {
         Mapper {
             deadzone: deadzone.clamp(0.0, 0.9),
             scale: 1.0,
@@ -99,7 +99,7 @@ impl Mapper {
 
     /// The command axes `[x, y, z, roll, pitch, yaw]`, the deadman, and the events of the
     /// buttons pressed since the last call.
-    pub fn map(&mut self, pad: &PadState) -> ([f64; 6], bool, Vec<Event>) {
+    pub(crate) fn map(&mut self, pad: &PadState) -> ([f64; 6], bool, Vec<Event>) {
         let b = pad.buttons;
         let pressed = |now: bool, before: bool| now && !before;
         let mut events = Vec::new();
@@ -150,7 +150,7 @@ impl Mapper {
 }
 
 /// A running gamepad thread.
-pub struct GamepadHandle {
+pub(crate) struct GamepadHandle {
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -165,7 +165,11 @@ impl Drop for GamepadHandle {
 }
 
 /// Starts the gamepad thread when enabled in the config.
-pub fn spawn(config: &GamepadConfig, desk: Arc<Desk>, clock: Clock) -> Option<GamepadHandle> {
+pub(crate) fn spawn(
+    config: &GamepadConfig,
+    desk: Arc<Desk>,
+    clock: Clock,
+) -> Option<GamepadHandle> {
     if !config.enabled {
         return None;
     }

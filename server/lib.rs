@@ -7,12 +7,14 @@
 //! rosbridge, OptiTrack NatNet, a gamepad on the server (gilrs), and the HTTP/WebSocket server
 //! that streams state to the web console.
 
+#![warn(unreachable_pub)]
+
 pub mod backend;
 pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod control;
-pub mod gamepad;
+pub(crate) mod gamepad;
 pub mod geometry;
 pub mod modes;
 pub mod natnet;
@@ -20,6 +22,6 @@ pub mod protocol;
 pub mod ros;
 pub mod runtime;
 pub mod sets;
-pub mod sim;
+pub(crate) mod sim;
 pub mod system;
-pub mod web;
+pub(crate) mod web;

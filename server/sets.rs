@@ -16,9 +16,9 @@ pub enum OfArms {}
 pub enum OfBases {}
 
 /// Arms by index.
-pub type ArmSet = Set<OfArms>;
+pub(crate) type ArmSet = Set<OfArms>;
 /// Bases by index.
-pub type BaseSet = Set<OfBases>;
+pub(crate) type BaseSet = Set<OfBases>;
 
 /// A set of indices below 64 of one kind of part.
 pub struct Set<K> {

@@ -177,7 +177,7 @@ pub fn read(file: &Path) -> Result<(Config, String), ConfigError> {
 
 /// Turns validation issues into an error with a line number for each issue whose field (or the
 /// nearest enclosing table present in the file) can be found in `text`.
-pub fn invalid(file: &Path, text: &str, issues: Vec<ConfigIssue>) -> ConfigError {
+pub(crate) fn invalid(file: &Path, text: &str, issues: Vec<ConfigIssue>) -> ConfigError {
     let doc = text.parse::<toml_edit::Document<String>>().ok();
     let issues = issues
         .into_iter()

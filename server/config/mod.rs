@@ -13,12 +13,12 @@
 //! port in use, a Motive host name that does not resolve). Nothing here imports an adapter; the
 //! adapters take their piece of the plan.
 
-pub mod error;
-pub mod file;
-pub mod localisation;
-pub mod plan;
-pub mod unit;
-pub mod validate;
+pub(crate) mod error;
+pub(crate) mod file;
+pub(crate) mod localisation;
+pub(crate) mod plan;
+pub(crate) mod unit;
+pub(crate) mod validate;
 
 pub use error::{ConfigError, ConfigIssue, FieldPath, Issues, PathStep, parse, read};
 pub use file::{

@@ -11,7 +11,7 @@ use crate::system::MAX_PARTS;
 use std::net::Ipv4Addr;
 
 /// Every problem of `config`, in file order as far as possible; empty when it is valid.
-pub fn validate(config: &Config) -> Vec<ConfigIssue> {
+pub(crate) fn validate(config: &Config) -> Vec<ConfigIssue> {
     let mut c = Checks::default();
     control(config, &mut c);
     server(config, &mut c);
@@ -29,7 +29,7 @@ pub fn validate(config: &Config) -> Vec<ConfigIssue> {
 /// The problems of one robot's `[unit.rosbridge]` section for a unit with `parts`, with paths
 /// relative to the unit (`rosbridge.cmd_vel_topic`); `control_rate_hz` is the publish rate when
 /// the section gives none.
-pub fn rosbridge(
+pub(crate) fn rosbridge(
     unit_id: &str,
     parts: RobotParts,
     section: &RosbridgeConfig,
@@ -61,7 +61,7 @@ impl RobotParts {
 }
 
 /// The problems of a `[localisation.natnet]` section (paths `localisation.natnet.<field>`).
-pub fn natnet(natnet: &NatNetConfig) -> Vec<ConfigIssue> {
+pub(crate) fn natnet(natnet: &NatNetConfig) -> Vec<ConfigIssue> {
     let mut c = Checks::default();
     natnet_section(natnet, &mut c);
     c.issues

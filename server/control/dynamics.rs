@@ -135,7 +135,7 @@ impl BaseDynamics {
 /// The commands sent to one base, newest last, kept for as long as they can still be in flight
 /// (the delay) plus the one in force before them.
 #[derive(Clone, Debug, PartialEq)]
-pub struct CommandLog {
+pub(crate) struct CommandLog {
     /// `(sent at, command)`, oldest first.
     sent: VecDeque<(f64, BaseVelocity)>,
     /// The model's velocity of the base at `at`.
@@ -150,7 +150,7 @@ pub struct CommandLog {
 }
 
 /// How fast the speed-gain fit forgets, seconds.
-pub const GAIN_MEMORY_S: f64 = 1.5;
+pub(crate) const GAIN_MEMORY_S: f64 = 1.5;
 /// Weight of the prior (gain 1) in the fit: as much as this many seconds of motion at 0.1 m/s.
 const GAIN_PRIOR: f64 = 0.01 * 0.2;
 /// An axis learns its gain only while its model velocity changed by less than
@@ -175,11 +175,11 @@ impl Default for CommandLog {
 
 /// How far back the model's velocity is remembered, seconds (longer than any localisation
 /// latency the pose filter compensates).
-pub const HISTORY: f64 = 1.0;
+pub(crate) const HISTORY: f64 = 1.0;
 
 impl CommandLog {
     /// Records the command sent at `now` and advances the model velocity to `now`.
-    pub fn record(&mut self, dynamics: &BaseDynamics, now: f64, command: BaseVelocity) {
+    pub(crate) fn record(&mut self, dynamics: &BaseDynamics, now: f64, command: BaseVelocity) {
         self.velocity = self.nominal_at(dynamics, now);
         self.at = Some(now);
         self.history.push_back((now, self.velocity));
@@ -226,23 +226,23 @@ impl CommandLog {
 
     /// The model's velocity of the base at `t` (no earlier than the last record), if nothing
     /// but the recorded commands acts on it; the identified speed gain applied.
-    pub fn velocity_at(&self, dynamics: &BaseDynamics, t: f64) -> BaseVelocity {
+    pub(crate) fn velocity_at(&self, dynamics: &BaseDynamics, t: f64) -> BaseVelocity {
         self.gained(self.nominal_at(dynamics, t))
     }
 
     /// `v` with the identified speed gain applied.
-    pub fn gained(&self, v: BaseVelocity) -> BaseVelocity {
+    pub(crate) fn gained(&self, v: BaseVelocity) -> BaseVelocity {
         BaseVelocity::from_array([0, 1, 2].map(|i| v.to_array()[i] * self.gain[i]))
     }
 
     /// The identified ratio of achieved to commanded speed, per axis (forward, lateral, yaw).
-    pub fn gain(&self) -> [f64; 3] {
+    pub(crate) fn gain(&self) -> [f64; 3] {
         self.gain
     }
 
     /// How far the achieved speed may still be from the model's, per axis: the a priori
     /// `tolerance` while little has been learnt, shrinking to 2 % as the fit gathers motion.
-    pub fn gain_uncertainty(&self, tolerance: f64) -> [f64; 3] {
+    pub(crate) fn gain_uncertainty(&self, tolerance: f64) -> [f64; 3] {
         self.fit.map(|(_, den)| {
             let prior = GAIN_PRIOR / (den + GAIN_PRIOR);
             (tolerance * prior).max(GAIN_FLOOR.min(tolerance))
@@ -252,7 +252,13 @@ impl CommandLog {
     /// Takes in the body velocity the localisation measured at `t`: refines the speed gain of
     /// every axis the base was moving on. `dt` is the time this sample stands for; gains stay
     /// within `1 ± 3 speed_tolerance`.
-    pub fn learn(&mut self, dynamics: &BaseDynamics, t: f64, measured: BaseVelocity, dt: f64) {
+    pub(crate) fn learn(
+        &mut self,
+        dynamics: &BaseDynamics,
+        t: f64,
+        measured: BaseVelocity,
+        dt: f64,
+    ) {
         let nominal = self.nominal_model(dynamics, t).to_array();
         // While the model accelerates, the measured velocity lags it: those moments would bias
         // the fit, so an axis learns only while its model velocity is steady.
@@ -295,7 +301,7 @@ impl CommandLog {
 
     /// The model's velocity at any time `t`: interpolated from the history before the last
     /// record (the oldest known before that), integrated forward after it; gain applied.
-    pub fn model_velocity(&self, dynamics: &BaseDynamics, t: f64) -> BaseVelocity {
+    pub(crate) fn model_velocity(&self, dynamics: &BaseDynamics, t: f64) -> BaseVelocity {
         self.gained(self.nominal_model(dynamics, t))
     }
 
@@ -323,32 +329,22 @@ impl CommandLog {
         }
     }
 
-    /// The model's velocity at the last record (gain applied).
-    pub fn velocity(&self) -> BaseVelocity {
-        self.gained(self.velocity)
-    }
-
     /// The last command sent.
-    pub fn last(&self) -> BaseVelocity {
+    pub(crate) fn last(&self) -> BaseVelocity {
         self.sent.back().map_or(BaseVelocity::ZERO, |(_, c)| *c)
-    }
-
-    /// Forgets everything (the base is taken to be at rest).
-    pub fn clear(&mut self) {
-        *self = CommandLog::default();
     }
 }
 
 /// Integration step of the model, seconds.
-pub const MODEL_STEP: f64 = 0.005;
+pub(crate) const MODEL_STEP: f64 = 0.005;
 /// Integration step of the stopping predictions, seconds (their paths are sampled every 20 ms;
 /// the lag is integrated exactly per step).
-pub const PATH_STEP: f64 = 0.01;
+pub(crate) const PATH_STEP: f64 = 0.01;
 
 /// One point of a predicted path: time from now, pose change since now (in the base's frame at
 /// now), velocity.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PathPoint {
+pub(crate) struct PathPoint {
     /// Seconds from now.
     pub t: f64,
     /// Where the base is relative to its pose now.
@@ -363,7 +359,7 @@ pub struct PathPoint {
 /// several bases line up by index); once the base has come to rest the path ends early, and a
 /// reader takes its last point for every later time. Returns the number of points.
 #[allow(clippy::too_many_arguments)]
-pub fn coast(
+pub(crate) fn coast(
     dynamics: &BaseDynamics,
     log: &CommandLog,
     now: f64,
@@ -440,7 +436,7 @@ pub fn coast(
 
 /// Where a base will be `duration` from `now` (its commands in flight applied, then `command`),
 /// relative to its pose now, with its body velocity and acceleration then (gain applied).
-pub fn advance(
+pub(crate) fn advance(
     dynamics: &BaseDynamics,
     log: &CommandLog,
     now: f64,

@@ -21,7 +21,7 @@
 //! ignored) and read by [`PoseFilter::estimate`] once per tick; a jump larger than the reset
 //! thresholds (a relocalisation, a swapped rigid body) or a gap in the samples restarts it.
 
-pub use crate::config::FilterConfig;
+pub(crate) use crate::config::FilterConfig;
 use crate::geometry::{BaseVelocity, Iso, heading};
 use nalgebra::{
     Matrix2, Matrix4, Rotation2, Translation3, UnitQuaternion, Vector2, Vector3, Vector4,
@@ -29,7 +29,7 @@ use nalgebra::{
 
 /// The body velocity the base's dynamics model gives at a time (what
 /// [`super::dynamics::CommandLog::model_velocity`] answers).
-pub trait ModelVelocity {
+pub(crate) trait ModelVelocity {
     /// The model's body velocity at `t`.
     fn at(&self, t: f64) -> BaseVelocity;
 }
@@ -69,7 +69,7 @@ struct State {
 
 /// One base's filter.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct PoseFilter {
+pub(crate) struct PoseFilter {
     state: Option<State>,
     /// Stamp of the first sample since the last restart.
     since: Option<f64>,
@@ -87,7 +87,7 @@ fn world_velocity(yaw: f64, v: BaseVelocity) -> Vector2<f64> {
 /// What the filter needs to know of the base besides the sample: its gait, for the sway
 /// resonator.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BaseModel {
+pub(crate) struct BaseModel {
     /// Gait frequency of the sway resonator, Hz; 0 for a base that does not sway.
     pub gait_hz: f64,
     /// The sway amplitude expected at the base's speed now, metres (its dynamics' `sway_at`):
@@ -301,7 +301,7 @@ impl State {
 impl PoseFilter {
     /// Takes in a sample `world_from_base` captured at `stamp`. Returns true when it restarted
     /// the filter.
-    pub fn update(
+    pub(crate) fn update(
         &mut self,
         config: &FilterConfig,
         base: BaseModel,
@@ -374,7 +374,7 @@ impl PoseFilter {
 
     /// The estimated `world_from_base` at `now` and its world-frame linear (m/s) and yaw
     /// (rad/s) velocity, if a sample has been taken in.
-    pub fn estimate(
+    pub(crate) fn estimate(
         &self,
         config: &FilterConfig,
         base: BaseModel,
@@ -393,7 +393,7 @@ impl PoseFilter {
 
     /// The base's body velocity at the latest sample without its gait sway (what its speed gain
     /// is learnt from), and that sample's time.
-    pub fn smooth_velocity(
+    pub(crate) fn smooth_velocity(
         &self,
         _config: &FilterConfig,
         _base: BaseModel,
@@ -413,25 +413,14 @@ impl PoseFilter {
         ))
     }
 
-    /// Time of the latest sample taken in.
-    pub fn stamp(&self) -> Option<f64> {
-        self.state.map(|s| s.stamp)
-    }
-
     /// Whether the filter has taken in samples for at least `settle_s` since it (re)started:
     /// before that its estimate still carries the noise of its first samples, and an object
     /// established from it would be off by that much for good.
-    pub fn settled(&self, settle_s: f64) -> bool {
+    pub(crate) fn settled(&self, settle_s: f64) -> bool {
         match (self.since, self.state) {
             (Some(since), Some(s)) => s.stamp - since >= settle_s,
             _ => false,
         }
-    }
-
-    /// Forgets everything.
-    pub fn clear(&mut self) {
-        self.state = None;
-        self.since = None;
     }
 }
 

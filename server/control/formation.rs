@@ -21,7 +21,7 @@ use nalgebra::{Rotation2, Vector2};
 
 /// A world-frame planar velocity of a point: linear (m/s) and yaw rate (rad/s).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PlanarTwist {
+pub(crate) struct PlanarTwist {
     /// World-frame linear velocity.
     pub linear: Vector2<f64>,
     /// Yaw rate.
@@ -30,7 +30,11 @@ pub struct PlanarTwist {
 
 /// The velocity the point `at` has when it moves rigidly with a base at `leader` driven at the
 /// body-frame velocity `command`.
-pub fn carried_velocity(leader: Planar, command: BaseVelocity, at: Vector2<f64>) -> PlanarTwist {
+pub(crate) fn carried_velocity(
+    leader: Planar,
+    command: BaseVelocity,
+    at: Vector2<f64>,
+) -> PlanarTwist {
     let v_leader = Rotation2::new(leader.yaw) * Vector2::new(command.forward, command.lateral);
     let r = at - leader.xy();
     let w = command.yaw_rate;
@@ -42,7 +46,7 @@ pub fn carried_velocity(leader: Planar, command: BaseVelocity, at: Vector2<f64>)
 
 /// Integral state of one follower's PI loop (world-frame position, heading).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Integral {
+pub(crate) struct Integral {
     /// Integrated world-frame position error, m·s.
     pub position: Vector2<f64>,
     /// Integrated heading error, rad·s.
@@ -51,7 +55,7 @@ pub struct Integral {
 
 /// One follower's tracking state.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Follower {
+pub(crate) struct Follower {
     /// Base index.
     pub base: usize,
     /// Pose relative to the leader, captured at mode entry.
@@ -62,7 +66,7 @@ pub struct Follower {
 
 impl Follower {
     /// Desired pose of this follower given the leader's pose.
-    pub fn desired(&self, world_from_leader: Planar) -> Planar {
+    pub(crate) fn desired(&self, world_from_leader: Planar) -> Planar {
         world_from_leader.compose(self.leader_from_follower)
     }
 }
@@ -72,7 +76,7 @@ impl Follower {
 /// then is already decided by the commands in flight, so the law corrects the error it will
 /// have then (a Smith predictor), not the one it has now.
 #[derive(Clone, Copy, Debug)]
-pub struct FollowerInput {
+pub(crate) struct FollowerInput {
     /// Where the follower should be now (for the paper's open loop).
     pub desired_now: Planar,
     /// The leader's velocity command of this tick carried to the desired point (open loop).
@@ -95,7 +99,7 @@ pub struct FollowerInput {
 
 /// The follower's body-frame velocity command (before base limits), and the part of it that is
 /// feed-forward. Updates the integral.
-pub fn follower_command(
+pub(crate) fn follower_command(
     law: &FollowerConfig,
     input: &FollowerInput,
     integral: &mut Integral,

@@ -84,7 +84,7 @@ pub struct Limit {
 /// Scales `v` uniformly (keeping its direction and turning radius) so no axis exceeds `max`.
 /// Returns the scaled velocity and, if it had to scale, the margin of the worst axis as a
 /// fraction of its limit (negative).
-pub fn cap_velocity(v: BaseVelocity, max: BaseVelocity) -> (BaseVelocity, Option<f64>) {
+pub(crate) fn cap_velocity(v: BaseVelocity, max: BaseVelocity) -> (BaseVelocity, Option<f64>) {
     let req = v.to_array();
     let lim = max.to_array();
     let mut k: f64 = 1.0;
@@ -105,7 +105,7 @@ pub fn cap_velocity(v: BaseVelocity, max: BaseVelocity) -> (BaseVelocity, Option
 /// Limits the change from `previous` to `request` over `dt` to `max_accel` per axis. Slowing down
 /// (towards zero, same sign) is never limited: a stop is never delayed. Returns the limited
 /// velocity and, if it had to limit, the margin of the worst axis as a fraction of its limit.
-pub fn limit_acceleration(
+pub(crate) fn limit_acceleration(
     request: BaseVelocity,
     previous: BaseVelocity,
     max_accel: BaseVelocity,
@@ -122,7 +122,7 @@ pub fn limit_acceleration(
 /// response accelerates no faster than the limit). Slowing down is never limited. Returns the
 /// limited velocity and, if it had to limit, the margin of the worst axis as a fraction of the
 /// room (−1: asked for twice the room).
-pub fn limit_speed_up(
+pub(crate) fn limit_speed_up(
     request: BaseVelocity,
     from: BaseVelocity,
     room: BaseVelocity,
@@ -154,7 +154,7 @@ pub fn limit_speed_up(
 
 /// Largest `alpha` in `[0, hi]` such that `feasible(alpha)` holds, assuming `feasible(0)` holds
 /// and feasibility does not return once lost (bisection to 1/1024 of `hi`).
-pub fn largest_feasible(hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
+pub(crate) fn largest_feasible(hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
     if feasible(hi) {
         return hi;
     }
@@ -172,7 +172,7 @@ pub fn largest_feasible(hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
 
 /// Bisection between a feasible `lo` and an infeasible `hi` (8 halvings): the largest value
 /// found feasible.
-pub fn bisect(mut lo: f64, mut hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
+pub(crate) fn bisect(mut lo: f64, mut hi: f64, mut feasible: impl FnMut(f64) -> bool) -> f64 {
     for _ in 0..8 {
         let mid = 0.5 * (lo + hi);
         if feasible(mid) {

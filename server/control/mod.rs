@@ -23,16 +23,16 @@
 //!    measured from EE feedback freezes cooperative motion beyond a threshold.
 
 mod cooperative;
-pub mod dynamics;
-pub mod filter;
-pub mod formation;
+pub(crate) mod dynamics;
+pub(crate) mod filter;
+pub(crate) mod formation;
 pub mod ideal;
-pub mod limits;
-pub mod object;
+pub(crate) mod limits;
+pub(crate) mod object;
 #[cfg(test)]
 mod proptests;
 pub mod safety;
-pub mod step;
+pub(crate) mod step;
 
 use crate::config::{ControlConfig, FilterConfig};
 use crate::geometry::{AxesFrame, BaseVelocity, Iso, Planar, Twist, apply_twist, move_base};

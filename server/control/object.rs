@@ -14,7 +14,7 @@ use crate::sets::ArmSet;
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// Smallest EE separation that defines an object, metres.
-pub const MIN_GRASP_SEPARATION: f64 = 1e-3;
+pub(crate) const MIN_GRASP_SEPARATION: f64 = 1e-3;
 
 /// A rigid object held by the arms of a grasp set.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +43,7 @@ pub enum GraspError {
 }
 
 /// The object frame and diameter defined by EE positions (first EE first), or why not.
-pub fn object_frame(positions: &[(usize, Vector3<f64>)]) -> Result<(Iso, f64), GraspError> {
+pub(crate) fn object_frame(positions: &[(usize, Vector3<f64>)]) -> Result<(Iso, f64), GraspError> {
     if positions.len() < 2 {
         return Err(GraspError::TooFew);
     }
@@ -136,7 +136,7 @@ impl HeldObject {
 }
 
 /// Distances between every pair of points, in `(i, j)` order with `i < j`.
-pub fn pairwise(points: &[Vector3<f64>]) -> Vec<f64> {
+pub(crate) fn pairwise(points: &[Vector3<f64>]) -> Vec<f64> {
     let mut d = Vec::with_capacity(points.len() * points.len().saturating_sub(1) / 2);
     for (a, pa) in points.iter().enumerate() {
         for pb in &points[a + 1..] {

@@ -39,7 +39,7 @@ const SAMPLE: f64 = 0.02;
 const SPEED_PROBE: f64 = 0.05;
 
 /// Everything the planner needs about one tick of a cooperative mode.
-pub struct Planner<'a> {
+pub(crate) struct Planner<'a> {
     /// The system.
     pub system: &'a System,
     /// Control settings.
@@ -93,7 +93,7 @@ struct Scratch {
 
 /// The planned step.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Plan {
+pub(crate) struct Plan {
     /// Fraction of the request applied.
     pub alpha: f64,
     /// Fraction of the followers' feedback applied.
@@ -604,7 +604,7 @@ impl Planner<'_> {
     }
 
     /// Plans the step.
-    pub fn plan(&self) -> Plan {
+    pub(crate) fn plan(&self) -> Plan {
         let mut limits = Vec::new();
         let mut scratch = Scratch {
             paths: Vec::new(),
@@ -723,7 +723,7 @@ impl Planner<'_> {
 
 /// The largest fraction of `request` that speeds up beyond `from` by no more than `room` on
 /// any axis (slowing down is never limited); see [`Planner::speed_up_room`].
-pub fn accel_cap(request: BaseVelocity, from: BaseVelocity, room: BaseVelocity) -> f64 {
+pub(crate) fn accel_cap(request: BaseVelocity, from: BaseVelocity, room: BaseVelocity) -> f64 {
     let (r, p, a) = (request.to_array(), from.to_array(), room.to_array());
     (0..3)
         .map(|i| accel_cap_axis(r[i], p[i], a[i]))

@@ -13,7 +13,7 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// The result of a calibration.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Calibration {
+pub(crate) struct Calibration {
     /// The offset to put in `[unit.base] base_from_body`.
     pub base_from_body: Iso,
     /// Samples used.
@@ -26,7 +26,7 @@ pub struct Calibration {
 
 /// The mean of poses: mean position, normalised sign-aligned mean quaternion (accurate for
 /// the small spread of a still body). `None` for no samples.
-pub fn mean_pose(samples: &[Iso]) -> Option<Iso> {
+pub(crate) fn mean_pose(samples: &[Iso]) -> Option<Iso> {
     let first = samples.first()?;
     let n = samples.len() as f64;
     let p = samples
@@ -48,7 +48,7 @@ pub fn mean_pose(samples: &[Iso]) -> Option<Iso> {
 }
 
 /// Solves for `base_from_body` given where the base is and samples of `world_from_body`.
-pub fn calibrate(world_from_base: &Iso, samples: &[Iso]) -> Option<Calibration> {
+pub(crate) fn calibrate(world_from_base: &Iso, samples: &[Iso]) -> Option<Calibration> {
     let mean = mean_pose(samples)?;
     let n = samples.len() as f64;
     let var = samples
@@ -69,7 +69,7 @@ pub fn calibrate(world_from_base: &Iso, samples: &[Iso]) -> Option<Calibration> 
 }
 
 /// Parses `x,y,yaw_deg` (metres, degrees) into a level base pose on the floor.
-pub fn parse_at(text: &str) -> Result<Iso, String> {
+pub(crate) fn parse_at(text: &str) -> Result<Iso, String> {
     let v: Vec<f64> = text
         .split(',')
         .map(|s| s.trim().parse::<f64>().map_err(|e| format!("`{s}`: {e}")))
@@ -88,7 +88,7 @@ pub fn parse_at(text: &str) -> Result<Iso, String> {
 }
 
 /// The config line for a calibration.
-pub fn config_line(c: &Calibration) -> String {
+pub(crate) fn config_line(c: &Calibration) -> String {
     let p = c.base_from_body.translation.vector;
     let (r, pi, y) = c.base_from_body.rotation.euler_angles();
     format!(

@@ -58,7 +58,7 @@ pub enum NatNetError {
 
 /// A decoded frame and what the client knew when it arrived.
 #[derive(Clone, Debug)]
-pub struct Received {
+pub(crate) struct Received {
     /// The frame.
     pub frame: Frame,
     /// When the datagram was received.
@@ -70,8 +70,6 @@ pub struct Received {
     /// Capture-to-transmit latency from the frame's tick stamps and SERVERINFO's clock, seconds,
     /// when both are known and the value is plausible (0 to 1 s).
     pub latency_s: Option<f64>,
-    /// Who sent it.
-    pub from: SocketAddr,
 }
 
 /// Largest latency believed; beyond it the tick stamps or the clock are wrong (or a replay).
@@ -88,7 +86,7 @@ const SILENCE_WARNING_AFTER: Duration = Duration::from_secs(5);
 const WARNING_PERIOD: Duration = Duration::from_secs(10);
 
 /// The NatNet client: sockets, protocol state and the latest knowledge about the server.
-pub struct NatNetClient {
+pub(crate) struct NatNetClient {
     command: UdpSocket,
     data: Option<UdpSocket>,
     server: SocketAddr,
@@ -105,7 +103,6 @@ pub struct NatNetClient {
     inferred: Option<FrameLayout>,
     names: HashMap<i32, String>,
     model_defs_received: bool,
-    frames: u64,
     started: Instant,
     last_frame: Option<Instant>,
     /// When CONNECT / REQUEST_MODELDEF are retried next, and the backoff after that.
@@ -125,7 +122,7 @@ pub struct NatNetClient {
 impl NatNetClient {
     /// Opens the sockets for `config`. Must run inside a tokio runtime (it registers the sockets
     /// with the runtime's reactor); nothing is sent until [`NatNetClient::next_frame`] runs.
-    pub fn bind(config: &NatNetSettings) -> Result<Self, NatNetError> {
+    pub(crate) fn bind(config: &NatNetSettings) -> Result<Self, NatNetError> {
         let local = config.local;
         let server = resolve_server(&config.server, config.command_port)?;
         let keepalive = config.keepalive;
@@ -167,7 +164,6 @@ impl NatNetClient {
             inferred: None,
             names: HashMap::new(),
             model_defs_received: false,
-            frames: 0,
             started: now,
             last_frame: None,
             next_connect: now,
@@ -185,7 +181,7 @@ impl NatNetClient {
     }
 
     /// Where frames are received: the data socket (multicast) or the command socket (unicast).
-    pub fn frame_addr(&self) -> Option<SocketAddr> {
+    pub(crate) fn frame_addr(&self) -> Option<SocketAddr> {
         self.data
             .as_ref()
             .unwrap_or(&self.command)
@@ -193,55 +189,46 @@ impl NatNetClient {
             .ok()
     }
 
-    /// The command socket's address (where Motive answers).
-    pub fn command_addr(&self) -> Option<SocketAddr> {
-        self.command.local_addr().ok()
-    }
-
     /// Motive's command address.
-    pub fn server(&self) -> SocketAddr {
+    pub(crate) fn server(&self) -> SocketAddr {
         self.server
     }
 
     /// The failed multicast join, if it failed.
-    pub fn join_error(&self) -> Option<&str> {
+    pub(crate) fn join_error(&self) -> Option<&str> {
         self.join_error.as_deref()
     }
 
     /// The latest SERVERINFO.
-    pub fn server_info(&self) -> Option<&ServerInfo> {
+    pub(crate) fn server_info(&self) -> Option<&ServerInfo> {
         self.server_info.as_ref()
     }
 
     /// The bitstream version announced by the server (a confirmed "Bitstream," response, else
     /// SERVERINFO), if any.
-    pub fn version(&self) -> Option<Version> {
+    pub(crate) fn version(&self) -> Option<Version> {
         self.confirmed
             .or_else(|| self.server_info.as_ref().map(ServerInfo::bitstream))
     }
 
     /// The Motive name of a rigid body, once model definitions arrived.
-    pub fn name_of(&self, id: i32) -> Option<&str> {
+    #[cfg(test)]
+    pub(crate) fn name_of(&self, id: i32) -> Option<&str> {
         self.names.get(&id).map(String::as_str)
     }
 
     /// All known rigid-body names by streaming id.
-    pub fn names(&self) -> &HashMap<i32, String> {
+    pub(crate) fn names(&self) -> &HashMap<i32, String> {
         &self.names
     }
 
     /// True once model definitions arrived.
-    pub fn has_model_defs(&self) -> bool {
+    pub(crate) fn has_model_defs(&self) -> bool {
         self.model_defs_received
     }
 
-    /// Frames decoded so far.
-    pub fn frames(&self) -> u64 {
-        self.frames
-    }
-
     /// Sends DISCONNECT (best effort; Motive stops a unicast stream at once).
-    pub async fn disconnect(&mut self) {
+    pub(crate) async fn disconnect(&mut self) {
         if self.server_info.is_some() {
             self.send(&super::encode::disconnect(), "DISCONNECT").await;
         }
@@ -250,7 +237,7 @@ impl NatNetClient {
     /// Runs the protocol until the next frame decodes, and returns it. Handles every other
     /// message on the way; network and decode errors are logged (rate-limited) and never end
     /// the loop. Cancel-safe: dropping the future loses at most the datagram being received.
-    pub async fn next_frame(&mut self) -> Received {
+    pub(crate) async fn next_frame(&mut self) -> Received {
         loop {
             let now = Instant::now();
             self.send_due(now).await;
@@ -541,7 +528,6 @@ impl NatNetClient {
             }
             ok
         });
-        self.frames = self.frames.saturating_add(1);
         self.last_frame = Some(now);
         Some(Received {
             frame,
@@ -549,7 +535,6 @@ impl NatNetClient {
             version,
             inferred,
             latency_s,
-            from,
         })
     }
 
@@ -607,7 +592,7 @@ impl NatNetClient {
 
 /// Who this client says it is in CONNECT and DISCOVERY: "coop-teleop", NatNet 4.3 (the newest
 /// layout it decodes), connection options asking for the server's newest bitstream and all data.
-pub fn client_sender() -> wire::Sender {
+pub(crate) fn client_sender() -> wire::Sender {
     wire::Sender {
         app_name: "coop-teleop".into(),
         app_version: [0, 1, 0, 0],

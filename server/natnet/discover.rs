@@ -9,7 +9,7 @@ use tokio::net::UdpSocket;
 
 /// A Motive that answered.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Found {
+pub(crate) struct Found {
     /// Where it answered from (its command socket).
     pub addr: SocketAddr,
     /// What it said.
@@ -18,7 +18,7 @@ pub struct Found {
 
 /// Errors of discovery.
 #[derive(Debug, thiserror::Error)]
-pub enum DiscoverError {
+pub(crate) enum DiscoverError {
     /// A socket could not be set up.
     #[error("cannot send the discovery from {local}: {source}")]
     Socket {
@@ -31,7 +31,7 @@ pub enum DiscoverError {
 
 /// Sends DISCOVERY from `local` to `to` (the broadcast address and command port, normally
 /// 255.255.255.255:1510) and collects the SERVERINFO answers for `wait`.
-pub async fn discover(
+pub(crate) async fn discover(
     local: Ipv4Addr,
     to: SocketAddrV4,
     wait: Duration,

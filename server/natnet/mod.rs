@@ -12,13 +12,13 @@
 
 pub use crate::config::{NatNetConfig, NatNetSettings, Transport, UpAxis};
 
-pub mod calibrate;
+pub(crate) mod calibrate;
 pub mod cli;
-pub mod client;
-pub mod discover;
+pub(crate) mod client;
+pub(crate) mod discover;
 pub mod encode;
-pub mod source;
-pub mod tracker;
+pub(crate) mod source;
+pub(crate) mod tracker;
 pub mod wire;
 
 pub use client::NatNetError;

@@ -29,7 +29,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use tokio::sync::oneshot;
 
 /// The link is down when the last frame is older than this, seconds.
-pub const LINK_TIMEOUT_S: f64 = 0.5;
+pub(crate) const LINK_TIMEOUT_S: f64 = 0.5;
 
 /// Base localisation from Motive over NatNet.
 pub struct NatNetPoses {
@@ -206,7 +206,11 @@ fn missing_text(tracker: &Tracker, missing: &[usize], names_known: bool) -> Arc<
 
 /// Controller time of a frame's capture: its receive time minus its reported latency (camera
 /// mid-exposure to transmit; the network's share is not known and not subtracted).
-pub fn capture_stamp(clock: &Clock, received: std::time::Instant, latency_s: Option<f64>) -> f64 {
+pub(crate) fn capture_stamp(
+    clock: &Clock,
+    received: std::time::Instant,
+    latency_s: Option<f64>,
+) -> f64 {
     clock.at(received) - latency_s.unwrap_or(0.0)
 }
 

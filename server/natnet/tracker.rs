@@ -24,10 +24,10 @@ use crate::geometry::{Iso, pose_from_pq};
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 
-pub use crate::config::BodySelector;
+pub(crate) use crate::config::BodySelector;
 
 /// The rotation from Motive's frame to our z-up world.
-pub fn world_from_motive(up: UpAxis) -> UnitQuaternion<f64> {
+pub(crate) fn world_from_motive(up: UpAxis) -> UnitQuaternion<f64> {
     match up {
         UpAxis::Y => {
             UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)
@@ -38,14 +38,14 @@ pub fn world_from_motive(up: UpAxis) -> UnitQuaternion<f64> {
 
 /// Maps rigid bodies of frames to bases.
 #[derive(Clone, Debug)]
-pub struct Tracker {
+pub(crate) struct Tracker {
     selectors: Vec<BodySelector>,
     world_from_motive: UnitQuaternion<f64>,
 }
 
 impl Tracker {
     /// A tracker for bases tracked by `selectors` (index = base index), Motive's up axis `up`.
-    pub fn new(selectors: Vec<BodySelector>, up: UpAxis) -> Self {
+    pub(crate) fn new(selectors: Vec<BodySelector>, up: UpAxis) -> Self {
         Tracker {
             selectors,
             world_from_motive: world_from_motive(up),
@@ -53,13 +53,13 @@ impl Tracker {
     }
 
     /// The selectors, by base.
-    pub fn selectors(&self) -> &[BodySelector] {
+    pub(crate) fn selectors(&self) -> &[BodySelector] {
         &self.selectors
     }
 
     /// A body's pose in our world (`world_from_body`); `None` when Motive did not track it in
     /// this frame, or its numbers are not finite or its quaternion is zero.
-    pub fn world_from_body(&self, rb: &RigidBodyData) -> Option<Iso> {
+    pub(crate) fn world_from_body(&self, rb: &RigidBodyData) -> Option<Iso> {
         if !rb.tracking_valid() {
             return None;
         }
@@ -73,7 +73,7 @@ impl Tracker {
     }
 
     /// The body tracking `base` in `frame`, if the frame has it.
-    pub fn body<'f>(
+    pub(crate) fn body<'f>(
         &self,
         base: usize,
         frame: &'f Frame,
@@ -88,7 +88,7 @@ impl Tracker {
 
     /// Writes each base's pose from `frame`, stamped `stamp`, into `out` (index = base); `None`
     /// where the frame lacks the body, its tracking is invalid, or its name is not known yet.
-    pub fn update(
+    pub(crate) fn update(
         &self,
         frame: &Frame,
         names: &HashMap<i32, String>,

@@ -7,9 +7,9 @@
 //! ([`RosBase`], [`RosArm`]) plus, with `[localisation] source = "ros"`, a [`RosPoses`] source
 //! built from the pose topics of every base's unit.
 
-pub mod connection;
-pub mod protocol;
-pub mod robot;
+pub(crate) mod connection;
+pub(crate) mod protocol;
+pub(crate) mod robot;
 
 pub use crate::config::{RobotParts, RosVersion, RosbridgeConfig};
 pub use robot::{RosArm, RosBase, RosPoses, RosRobot};

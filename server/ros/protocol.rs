@@ -16,11 +16,11 @@ use serde_json::{Value, json};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Largest incoming frame the adapter parses, bytes (an Odometry is about 1 kB).
-pub const MAX_INCOMING_BYTES: usize = 256 * 1024;
+pub(crate) const MAX_INCOMING_BYTES: usize = 256 * 1024;
 
 /// The ROS message types the adapter uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MsgType {
+pub(crate) enum MsgType {
     /// geometry_msgs/Twist: base velocity commands.
     Twist,
     /// geometry_msgs/PoseStamped: EE targets, EE feedback, localisation poses.
@@ -31,7 +31,7 @@ pub enum MsgType {
 
 impl MsgType {
     /// The type name a bridge of `version` resolves.
-    pub fn name(self, version: RosVersion) -> &'static str {
+    pub(crate) fn name(self, version: RosVersion) -> &'static str {
         match (self, version) {
             (MsgType::Twist, RosVersion::Ros1) => "geometry_msgs/Twist",
             (MsgType::Twist, RosVersion::Ros2) => "geometry_msgs/msg/Twist",
@@ -44,22 +44,22 @@ impl MsgType {
 }
 
 /// `{"op":"advertise","id":…,"topic":…,"type":…}`: the client will publish `topic`.
-pub fn advertise(id: &str, topic: &str, msg_type: &str) -> Value {
+pub(crate) fn advertise(id: &str, topic: &str, msg_type: &str) -> Value {
     json!({"op": "advertise", "id": id, "topic": topic, "type": msg_type})
 }
 
 /// `{"op":"unadvertise","id":…,"topic":…}`.
-pub fn unadvertise(id: &str, topic: &str) -> Value {
+pub(crate) fn unadvertise(id: &str, topic: &str) -> Value {
     json!({"op": "unadvertise", "id": id, "topic": topic})
 }
 
 /// `{"op":"publish","id":…,"topic":…,"msg":…}`.
-pub fn publish(id: &str, topic: &str, msg: Value) -> Value {
+pub(crate) fn publish(id: &str, topic: &str, msg: Value) -> Value {
     json!({"op": "publish", "id": id, "topic": topic, "msg": msg})
 }
 
 /// `{"op":"subscribe",…}` with a throttle (ms between messages) and a queue length.
-pub fn subscribe(
+pub(crate) fn subscribe(
     id: &str,
     topic: &str,
     msg_type: &str,
@@ -77,13 +77,13 @@ pub fn subscribe(
 }
 
 /// `{"op":"unsubscribe","id":…,"topic":…}` (the id of the subscription).
-pub fn unsubscribe(id: &str, topic: &str) -> Value {
+pub(crate) fn unsubscribe(id: &str, topic: &str) -> Value {
     json!({"op": "unsubscribe", "id": id, "topic": topic})
 }
 
 /// A ROS time: seconds and nanoseconds since the Unix epoch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct RosTime {
+pub(crate) struct RosTime {
     /// Whole seconds.
     pub secs: u32,
     /// Nanoseconds, below 1e9.
@@ -92,7 +92,7 @@ pub struct RosTime {
 
 impl RosTime {
     /// Wall-clock time now (what ROS time is without simulated time).
-    pub fn now() -> Self {
+    pub(crate) fn now() -> Self {
         let d = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .unwrap_or_default();
@@ -103,7 +103,7 @@ impl RosTime {
     }
 
     /// The header stamp JSON: `{secs, nsecs}` for ROS 1, `{sec, nanosec}` for ROS 2.
-    pub fn to_json(self, version: RosVersion) -> Value {
+    pub(crate) fn to_json(self, version: RosVersion) -> Value {
         match version {
             RosVersion::Ros1 => json!({"secs": self.secs, "nsecs": self.nsecs}),
             RosVersion::Ros2 => json!({"sec": self.secs, "nanosec": self.nsecs}),
@@ -113,7 +113,7 @@ impl RosTime {
 
 /// geometry_msgs/Twist of a base velocity: linear x forward, y left, angular z yaw rate.
 /// The caller passes finite values.
-pub fn twist(v: BaseVelocity) -> Value {
+pub(crate) fn twist(v: BaseVelocity) -> Value {
     json!({
         "linear": {"x": v.forward, "y": v.lateral, "z": 0.0},
         "angular": {"x": 0.0, "y": 0.0, "z": v.yaw_rate},
@@ -122,7 +122,12 @@ pub fn twist(v: BaseVelocity) -> Value {
 
 /// geometry_msgs/PoseStamped of `pose` in frame `frame_id`, stamped `stamp`. A ROS 1 header
 /// also carries `seq` (0: the publisher fills it in). The caller passes a finite pose.
-pub fn pose_stamped(version: RosVersion, frame_id: &str, stamp: RosTime, pose: &Iso) -> Value {
+pub(crate) fn pose_stamped(
+    version: RosVersion,
+    frame_id: &str,
+    stamp: RosTime,
+    pose: &Iso,
+) -> Value {
     let header = match version {
         RosVersion::Ros1 => {
             json!({"seq": 0, "stamp": stamp.to_json(version), "frame_id": frame_id})
@@ -142,7 +147,7 @@ pub fn pose_stamped(version: RosVersion, frame_id: &str, stamp: RosTime, pose: &
 
 /// Why an incoming frame or message was rejected.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum MsgError {
+pub(crate) enum MsgError {
     /// Larger than [`MAX_INCOMING_BYTES`].
     #[error("frame of {0} bytes is too large")]
     TooLarge(usize),
@@ -178,7 +183,7 @@ pub enum MsgError {
 
 /// A server op the adapter acts on.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Incoming {
+pub(crate) enum Incoming {
     /// A message on a subscribed topic.
     Publish {
         /// The topic.
@@ -203,7 +208,7 @@ pub enum Incoming {
 }
 
 /// Parses one text frame from the bridge.
-pub fn parse_incoming(text: &str) -> Result<Incoming, MsgError> {
+pub(crate) fn parse_incoming(text: &str) -> Result<Incoming, MsgError> {
     if text.len() > MAX_INCOMING_BYTES {
         return Err(MsgError::TooLarge(text.len()));
     }
@@ -324,7 +329,7 @@ fn pose_of(p: &PoseIn) -> Result<Iso, MsgError> {
 
 /// A parsed geometry_msgs/PoseStamped.
 #[derive(Clone, Debug, PartialEq)]
-pub struct PoseStampedMsg {
+pub(crate) struct PoseStampedMsg {
     /// `header.frame_id` ("" when absent).
     pub frame_id: String,
     /// The pose (`frame_from_body`), quaternion normalised.
@@ -332,7 +337,7 @@ pub struct PoseStampedMsg {
 }
 
 /// Parses and validates a geometry_msgs/PoseStamped (either ROS version: the stamp is not used).
-pub fn parse_pose_stamped(msg: &Value) -> Result<PoseStampedMsg, MsgError> {
+pub(crate) fn parse_pose_stamped(msg: &Value) -> Result<PoseStampedMsg, MsgError> {
     let m: PoseStampedIn = shape(msg, "geometry_msgs/PoseStamped")?;
     Ok(PoseStampedMsg {
         pose: pose_of(&m.pose)?,
@@ -342,7 +347,7 @@ pub fn parse_pose_stamped(msg: &Value) -> Result<PoseStampedMsg, MsgError> {
 
 /// A parsed nav_msgs/Odometry.
 #[derive(Clone, Debug, PartialEq)]
-pub struct OdometryMsg {
+pub(crate) struct OdometryMsg {
     /// `header.frame_id` (the odometry frame).
     pub frame_id: String,
     /// `child_frame_id` (the body frame the twist is in).
@@ -354,7 +359,7 @@ pub struct OdometryMsg {
 }
 
 /// Parses and validates a nav_msgs/Odometry.
-pub fn parse_odometry(msg: &Value) -> Result<OdometryMsg, MsgError> {
+pub(crate) fn parse_odometry(msg: &Value) -> Result<OdometryMsg, MsgError> {
     let m: OdometryIn = shape(msg, "nav_msgs/Odometry")?;
     let t = &m.twist.twist;
     let all = [

@@ -16,7 +16,7 @@ use anyhow::Context;
 use std::sync::Arc;
 
 /// Starts every back end of `plan`; network back ends connect on `handle` in the background.
-pub fn start(
+pub(super) fn start(
     plan: &BackendPlan,
     system: &Arc<System>,
     handle: &tokio::runtime::Handle,

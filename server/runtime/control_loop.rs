@@ -9,7 +9,7 @@
 use super::desk::{Desk, Request};
 use super::snapshot::{LoopStats, MotionInfo, Snapshot};
 use crate::backend::Clock;
-pub use crate::backend::{Backends, TickRecord};
+pub(crate) use crate::backend::{Backends, TickRecord};
 use crate::control::{Controller, Stamped};
 use crate::geometry::{BaseVelocity, Iso};
 use std::sync::Arc;
@@ -19,14 +19,14 @@ use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 
 /// A running loop.
-pub struct LoopHandle {
+pub(crate) struct LoopHandle {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
 
 impl LoopHandle {
     /// Stops the loop (bases get zero velocity) and waits for the thread.
-    pub fn stop(mut self) {
+    pub(crate) fn stop(mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take()
             && t.join().is_err()
@@ -46,7 +46,7 @@ impl Drop for LoopHandle {
 }
 
 /// What the loop needs.
-pub struct LoopParts {
+pub(crate) struct LoopParts {
     /// The control core.
     pub controller: Controller,
     /// Robots and localisation.
@@ -64,7 +64,7 @@ pub struct LoopParts {
 }
 
 /// Starts the loop thread.
-pub fn spawn(parts: LoopParts) -> std::io::Result<LoopHandle> {
+pub(crate) fn spawn(parts: LoopParts) -> std::io::Result<LoopHandle> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     let thread = std::thread::Builder::new()

@@ -18,7 +18,7 @@ use tokio::sync::{mpsc, oneshot};
 
 /// A discrete request from the operator, with where to send its result.
 #[derive(Debug)]
-pub struct Request {
+pub(crate) struct Request {
     /// The requesting session (the loop refuses it if that session no longer operates).
     pub session: u64,
     /// What is asked.
@@ -28,10 +28,10 @@ pub struct Request {
 }
 
 /// The session id of the server machine's gamepad (connections start at 1).
-pub const GAMEPAD_SESSION: u64 = 0;
+pub(crate) const GAMEPAD_SESSION: u64 = 0;
 
 /// Capacity of the request queue; beyond it requests are refused with `busy`.
-pub const REQUEST_QUEUE: usize = 64;
+pub(crate) const REQUEST_QUEUE: usize = 64;
 
 #[derive(Debug, Default)]
 struct State {
@@ -92,7 +92,7 @@ impl ClientClock {
 
 /// The desk (one per console).
 #[derive(Debug)]
-pub struct Desk {
+pub(crate) struct Desk {
     state: Mutex<State>,
     token: String,
     tick: AtomicU64,
@@ -106,7 +106,7 @@ pub struct Desk {
 
 /// Why a claim for the operator role was refused.
 #[derive(Debug, PartialEq)]
-pub enum ClaimError {
+pub(crate) enum ClaimError {
     /// Wrong token.
     Unauthorized,
     /// Someone operates and no takeover was asked.
@@ -115,7 +115,7 @@ pub enum ClaimError {
 
 impl Desk {
     /// A desk with the operator token; returns the receiving end of the request queue for the loop.
-    pub fn new(token: String) -> (Desk, mpsc::Receiver<Request>) {
+    pub(crate) fn new(token: String) -> (Desk, mpsc::Receiver<Request>) {
         let (tx, rx) = mpsc::channel(REQUEST_QUEUE);
         (
             Desk {
@@ -136,29 +136,29 @@ impl Desk {
     }
 
     /// A new session id.
-    pub fn new_session(&self) -> u64 {
+    pub(crate) fn new_session(&self) -> u64 {
         self.next_session.fetch_add(1, Ordering::Relaxed)
     }
 
     /// The control tick now (set by the loop).
-    pub fn tick(&self) -> u64 {
+    pub(crate) fn tick(&self) -> u64 {
         self.tick.load(Ordering::Relaxed)
     }
 
     /// Called by the loop at the start of each tick.
-    pub fn set_tick(&self, tick: u64) {
+    pub(crate) fn set_tick(&self, tick: u64) {
         self.tick.store(tick, Ordering::Relaxed);
     }
 
     /// Checks a token (constant time in the token's length).
-    pub fn token_ok(&self, token: &str) -> bool {
+    pub(crate) fn token_ok(&self, token: &str) -> bool {
         let (a, b) = (self.token.as_bytes(), token.as_bytes());
         a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
     }
 
     /// Gives session `session` the operator role. With `takeover`, the current operator is told
     /// (a `role` message on `notify` of theirs) and demoted.
-    pub fn claim(
+    pub(crate) fn claim(
         &self,
         session: u64,
         token: &str,
@@ -192,7 +192,7 @@ impl Desk {
     }
 
     /// Ends session `session`'s operator role, if it has it (release or disconnect).
-    pub fn release(&self, session: u64) {
+    pub(crate) fn release(&self, session: u64) {
         let mut st = self.state();
         if st.operates(session) {
             st.operator = None;
@@ -202,7 +202,7 @@ impl Desk {
     }
 
     /// True when `session` operates.
-    pub fn is_operator(&self, session: u64) -> bool {
+    pub(crate) fn is_operator(&self, session: u64) -> bool {
         self.state().operates(session)
     }
 
@@ -212,7 +212,7 @@ impl Desk {
     /// Commands are taken in `seq` order: one whose `seq` is not newer than the stored one's is
     /// refused (`stale_seq`) and changes nothing. A command is stamped with when it was sent
     /// (see [`ClientClock`]), so one that arrives late counts as old for the watchdog.
-    pub fn browser_command(
+    pub(crate) fn browser_command(
         &self,
         session: u64,
         command: &Command,
@@ -259,28 +259,28 @@ impl Desk {
     /// Latches the e-stop on the loop's next tick, whoever asks (the caller checks who may).
     /// Returns the request's number: the e-stop is applied once
     /// [`Snapshot::stops_applied`](super::snapshot::Snapshot) reaches it.
-    pub fn request_stop(&self) -> u64 {
+    pub(crate) fn request_stop(&self) -> u64 {
         self.stops.fetch_add(1, Ordering::SeqCst) + 1
     }
 
     /// The number of e-stop requests so far (read by the loop every tick).
-    pub fn stops(&self) -> u64 {
+    pub(crate) fn stops(&self) -> u64 {
         self.stops.load(Ordering::SeqCst)
     }
 
     /// Stores a command from the server machine's gamepad (ignored unless it is the active source).
-    pub fn gamepad_command(&self, command: OperatorCommand) {
+    pub(crate) fn gamepad_command(&self, command: OperatorCommand) {
         let tick = self.tick();
         self.state().gamepad = Some((command, tick));
     }
 
     /// Records the server gamepad's speed scale (for the UI).
-    pub fn set_gamepad_scale(&self, scale: f64) {
+    pub(crate) fn set_gamepad_scale(&self, scale: f64) {
         self.state().server_gamepad_scale = scale;
     }
 
     /// Records whether a gamepad is plugged into the server machine.
-    pub fn set_server_gamepad(&self, present: bool) {
+    pub(crate) fn set_server_gamepad(&self, present: bool) {
         let mut st = self.state();
         st.server_gamepad = present;
         if !present {
@@ -289,7 +289,11 @@ impl Desk {
     }
 
     /// Chooses the active input source (operator only).
-    pub fn set_source(&self, session: u64, source: InputSource) -> Result<(), ProtocolError> {
+    pub(crate) fn set_source(
+        &self,
+        session: u64,
+        source: InputSource,
+    ) -> Result<(), ProtocolError> {
         let mut st = self.state();
         if !st.operates(session) {
             return Err(ProtocolError::new(
@@ -314,7 +318,7 @@ impl Desk {
     }
 
     /// What the loop reads each tick: the operator session and the active source's command.
-    pub fn operator_input(&self) -> (OperatorInput, OperatorInfo) {
+    pub(crate) fn operator_input(&self) -> (OperatorInput, OperatorInfo) {
         let st = self.state();
         let session = st.operator.as_ref().map(|(s, _)| *s);
         let active = match st.source {
@@ -346,7 +350,7 @@ impl Desk {
     }
 
     /// Queues a request of `session` for the loop; the result arrives on the returned channel.
-    pub fn request(
+    pub(crate) fn request(
         &self,
         session: u64,
         event: Event,
@@ -370,7 +374,7 @@ impl Desk {
 
     /// Queues a request from the server machine's gamepad: an e-stop always; anything else only
     /// while an operator is connected and has chosen the gamepad as input.
-    pub fn gamepad_request(
+    pub(crate) fn gamepad_request(
         &self,
         event: Event,
     ) -> Result<oneshot::Receiver<Result<(), EventError>>, ProtocolError> {
@@ -399,7 +403,7 @@ impl Desk {
 
     /// Whether a request of `session` is to be carried out now (checked again by the loop, as
     /// the operator may have changed since it was queued).
-    pub fn accepts(&self, session: u64, event: &Event) -> bool {
+    pub(crate) fn accepts(&self, session: u64, event: &Event) -> bool {
         let st = self.state();
         if session == GAMEPAD_SESSION {
             matches!(event, Event::Estop)
@@ -412,7 +416,7 @@ impl Desk {
     }
 
     /// Counts a connection in (`true`) or out.
-    pub fn session_open(&self, open: bool) {
+    pub(crate) fn session_open(&self, open: bool) {
         if open {
             self.sessions.fetch_add(1, Ordering::Relaxed);
         } else {
@@ -421,7 +425,7 @@ impl Desk {
     }
 
     /// Number of connections that do not operate.
-    pub fn observers(&self) -> usize {
+    pub(crate) fn observers(&self) -> usize {
         let operating = usize::from(self.state().operator.is_some());
         self.sessions
             .load(Ordering::Relaxed)

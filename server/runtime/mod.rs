@@ -7,9 +7,9 @@
 //! binary's `serve` command around it.
 
 mod backends;
-pub mod control_loop;
-pub mod desk;
-pub mod snapshot;
+pub(crate) mod control_loop;
+pub(crate) mod desk;
+pub(crate) mod snapshot;
 
 use crate::backend::Clock;
 use crate::config::{self, ConfigError, Plan};

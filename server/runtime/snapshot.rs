@@ -13,13 +13,13 @@ use crate::protocol::state::{
     ArmState, BaseState, Clients, FormationError, FreezeCode, FreezeState, LimitState, ModeState,
     ObjectAxes, ObjectState, Pose, Robot, Safety, State, StrainSource,
 };
-pub use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
+pub(crate) use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
 use crate::sets::ArmSet;
 use crate::system::System;
 
 /// Everything one tick produced, for the stream.
 #[derive(Clone, Debug)]
-pub struct Snapshot {
+pub(crate) struct Snapshot {
     /// The controller's output.
     pub output: TickOutput,
     /// Per base: the last known pose (this tick's when fresh, else the latest before), for
@@ -113,7 +113,7 @@ fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
 
 impl Snapshot {
     /// The `state` message, with broadcast sequence number `seq` and `observers` connected.
-    pub fn state<'a>(&'a self, system: &'a System, seq: u64, observers: usize) -> State<'a> {
+    pub(crate) fn state<'a>(&'a self, system: &'a System, seq: u64, observers: usize) -> State<'a> {
         let out = &self.output;
         let info = describe(system, &out.mode);
         let arms_of = |arms: ArmSet| {

@@ -7,7 +7,7 @@ use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
 /// One simulated arm.
 #[derive(Clone, Debug)]
-pub struct SimArmState {
+pub(crate) struct SimArmState {
     /// True EE pose in the mount frame.
     pub mount_from_ee: Iso,
     target: Option<(f64, Iso)>,
@@ -21,7 +21,7 @@ pub struct SimArmState {
 impl SimArmState {
     /// An arm at its configured initial EE pose (default: ahead of the shoulder, 60 % of its
     /// reach out, at shoulder height, clamped into its reach).
-    pub fn new(setup: &SimArmSetup) -> Self {
+    pub(crate) fn new(setup: &SimArmSetup) -> Self {
         let mount_from_ee = setup.mount_from_ee;
         SimArmState {
             mount_from_ee,
@@ -33,7 +33,7 @@ impl SimArmState {
     }
 
     /// Receives a target at time `now`.
-    pub fn command(&mut self, now: f64, target: Iso) {
+    pub(crate) fn command(&mut self, now: f64, target: Iso) {
         if let Some((t0, prev)) = self.target {
             let dt = now - t0;
             if dt > 1e-6 {
@@ -53,7 +53,7 @@ impl SimArmState {
     }
 
     /// Integrates one step.
-    pub fn step(&mut self, now: f64, dt: f64, arm: &Arm) {
+    pub(crate) fn step(&mut self, now: f64, dt: f64, arm: &Arm) {
         let Some((t0, target)) = self.target else {
             return;
         };

@@ -11,7 +11,7 @@ use std::f64::consts::PI;
 
 /// One simulated base's state and model parameters.
 #[derive(Clone, Debug)]
-pub struct SimBaseState {
+pub(crate) struct SimBaseState {
     /// True pose.
     pub world_from_base: Iso,
     /// True body velocity (the lagged, error-scaled command; without the gait sway).
@@ -31,7 +31,7 @@ pub struct SimBaseState {
 
 impl SimBaseState {
     /// A base at its configured initial pose with the defaults of its kind.
-    pub fn new(base: &Base, setup: &SimBaseSetup, rng: &mut ChaCha8Rng) -> Self {
+    pub(crate) fn new(base: &Base, setup: &SimBaseSetup, rng: &mut ChaCha8Rng) -> Self {
         let legged = base.kind == BaseKind::Legged;
         let world_from_base = setup.world_from_base;
         let model = setup.model;
@@ -56,7 +56,7 @@ impl SimBaseState {
     }
 
     /// Receives a velocity command at time `now`.
-    pub fn command(&mut self, now: f64, v: BaseVelocity) {
+    pub(crate) fn command(&mut self, now: f64, v: BaseVelocity) {
         // Keep at most a few seconds of history (the delay is at most 2 s).
         while self.commands.len() > 4096 {
             self.commands.pop_front();
@@ -73,7 +73,7 @@ impl SimBaseState {
     }
 
     /// Integrates one step.
-    pub fn step(&mut self, now: f64, dt: f64, rng: &mut ChaCha8Rng) {
+    pub(crate) fn step(&mut self, now: f64, dt: f64, rng: &mut ChaCha8Rng) {
         let mut target = self.effective(now);
         if !self.holonomic {
             target.lateral = 0.0;

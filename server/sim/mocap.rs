@@ -11,7 +11,7 @@ use std::collections::VecDeque;
 
 /// The motion-capture model.
 #[derive(Clone, Debug)]
-pub struct MocapModel {
+pub(super) struct MocapModel {
     period: f64,
     next_sample: f64,
     noise_position: f64,
@@ -26,7 +26,7 @@ pub struct MocapModel {
 
 impl MocapModel {
     /// A model for `bodies` tracked bodies.
-    pub fn new(config: &SimMocapConfig, bodies: usize) -> Self {
+    pub(super) fn new(config: &SimMocapConfig, bodies: usize) -> Self {
         MocapModel {
             period: 1.0 / config.rate_hz,
             next_sample: 0.0,
@@ -47,7 +47,7 @@ impl MocapModel {
     }
 
     /// Captures the bodies' true poses when a sample is due at `now`.
-    pub fn sample(&mut self, now: f64, world_from_body: &[Iso], rng: &mut ChaCha8Rng) {
+    pub(super) fn sample(&mut self, now: f64, world_from_body: &[Iso], rng: &mut ChaCha8Rng) {
         if now + 1e-12 < self.next_sample {
             return;
         }
@@ -83,7 +83,7 @@ impl MocapModel {
     }
 
     /// Writes the latest sample of each body delivered by `now`.
-    pub fn delivered(&mut self, now: f64, out: &mut [Option<Stamped>]) {
+    pub(super) fn delivered(&mut self, now: f64, out: &mut [Option<Stamped>]) {
         while let Some((at, i, s)) = self.in_flight.front().copied() {
             if at > now + 1e-12 {
                 break;

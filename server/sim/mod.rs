@@ -23,8 +23,8 @@ mod arm;
 mod base;
 mod mocap;
 
-pub use arm::SimArmState;
-pub use base::SimBaseState;
+pub(crate) use arm::SimArmState;
+pub(crate) use base::SimBaseState;
 
 use crate::backend::{Backends, Link, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::SimPlan;
@@ -40,9 +40,9 @@ use rand_chacha::ChaCha8Rng;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 /// Internal integration step, seconds.
-pub const SIM_STEP: f64 = 0.001;
+pub(crate) const SIM_STEP: f64 = 0.001;
 
-pub use crate::backend::ObjectTruth;
+pub(crate) use crate::backend::ObjectTruth;
 
 /// Every simulated base and arm, the mocap system and the object truth.
 #[derive(Debug)]

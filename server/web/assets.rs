@@ -39,12 +39,12 @@ fn serve(data: Option<rust_embed::EmbeddedFile>, path: &str) -> Response {
 }
 
 /// `GET /`.
-pub async fn index() -> Response {
+pub(super) async fn index() -> Response {
     serve(Static::get("index.html"), "index.html")
 }
 
 /// `GET /{path}`: our files, and three.js under `/vendor/three/`.
-pub async fn file(Path(path): Path<String>) -> Response {
+pub(super) async fn file(Path(path): Path<String>) -> Response {
     match path.strip_prefix("vendor/three/") {
         Some(rest) => serve(Three::get(rest), &path),
         None => serve(Static::get(&path), &path),

@@ -10,7 +10,7 @@
 //! loop or the other clients.
 
 mod assets;
-pub mod session;
+pub(crate) mod session;
 
 use crate::backend::Clock;
 use crate::config::Plan;
@@ -29,7 +29,7 @@ use std::time::Duration;
 use tokio::sync::{broadcast, watch};
 
 /// Everything the handlers share.
-pub struct App {
+pub(crate) struct App {
     /// The system served.
     pub system: Arc<System>,
     /// The operator's desk.
@@ -53,7 +53,7 @@ pub struct App {
 }
 
 /// Builds the shared state and starts the broadcaster on the current runtime.
-pub fn app(
+pub(crate) fn app(
     plan: &Plan,
     system: Arc<System>,
     desk: Arc<Desk>,
@@ -107,7 +107,7 @@ async fn broadcast_states(app: Arc<App>, latest: watch::Sender<Utf8Bytes>) {
 }
 
 /// The router.
-pub fn router(app: Arc<App>) -> Router {
+pub(crate) fn router(app: Arc<App>) -> Router {
     Router::new()
         .route("/healthz", get(healthz))
         .route("/api/state", get(api_state))

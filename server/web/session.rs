@@ -25,10 +25,10 @@ use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc};
 
 /// A client that cannot take a frame for this long is dropped.
-pub const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
+pub(crate) const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
 /// Transport limit: a frame larger than this closes the connection (the protocol limit,
 /// `server.max_message_bytes`, is enforced with an error frame below it).
-pub const TRANSPORT_LIMIT: usize = 1 << 20;
+pub(crate) const TRANSPORT_LIMIT: usize = 1 << 20;
 /// Slots of a connection's reply queue that pongs may not take.
 const RESERVED_REPLIES: usize = 16;
 /// Server pings keep idle connections alive and detect dead ones.
@@ -36,14 +36,14 @@ const PING_EVERY: Duration = Duration::from_secs(5);
 
 /// Query parameters of `/ws`.
 #[derive(Debug, Deserialize)]
-pub struct WsQuery {
+pub(crate) struct WsQuery {
     role: Option<String>,
     token: Option<String>,
     takeover: Option<String>,
 }
 
 /// `GET /ws`.
-pub async fn upgrade(
+pub(crate) async fn upgrade(
     ws: WebSocketUpgrade,
     Query(q): Query<WsQuery>,
     State(app): State<Arc<App>>,

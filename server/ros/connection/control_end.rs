@@ -15,7 +15,7 @@ use tokio::sync::watch;
 
 /// The control loop's end of a connection. Dropping it shuts the task down.
 #[derive(Debug)]
-pub struct Connection {
+pub(crate) struct Connection {
     /// What it serves.
     pub spec: Arc<Spec>,
     /// The shared clock.
@@ -29,7 +29,7 @@ pub struct Connection {
 
 impl Connection {
     /// Spawns the connection task on `handle` and returns its control end.
-    pub fn start(handle: &tokio::runtime::Handle, clock: Clock, spec: Spec) -> Connection {
+    pub(crate) fn start(handle: &tokio::runtime::Handle, clock: Clock, spec: Spec) -> Connection {
         let spec = Arc::new(spec);
         let state = Arc::new(Mutex::new(State::default()));
         let (base_tx, base_rx) = watch::channel(None);
@@ -58,7 +58,7 @@ impl Connection {
     }
 
     /// Hands the latest base velocity to the task (never blocks on the network).
-    pub fn set_velocity(&self, velocity: BaseVelocity) {
+    pub(crate) fn set_velocity(&self, velocity: BaseVelocity) {
         self.base_tx.send_replace(Some(Cmd {
             value: velocity,
             stamp: self.clock.now(),
@@ -67,7 +67,7 @@ impl Connection {
     }
 
     /// Hands the latest EE target to the task.
-    pub fn set_target(&self, mount_from_ee: Iso) {
+    pub(crate) fn set_target(&self, mount_from_ee: Iso) {
         self.arm_tx.send_replace(Some(Cmd {
             value: mount_from_ee,
             stamp: self.clock.now(),
@@ -76,7 +76,7 @@ impl Connection {
     }
 
     /// The base half is gone: send one zero Twist and publish no more base commands.
-    pub fn release_base(&self) {
+    pub(crate) fn release_base(&self) {
         self.base_tx.send_replace(Some(Cmd {
             value: BaseVelocity::ZERO,
             stamp: self.clock.now(),
@@ -85,7 +85,7 @@ impl Connection {
     }
 
     /// The arm half is gone: publish no more EE targets (the arm holds its last one).
-    pub fn release_arm(&self) {
+    pub(crate) fn release_arm(&self) {
         self.arm_tx.send_modify(|slot| {
             if let Some(cmd) = slot {
                 cmd.closing = true;
@@ -93,39 +93,34 @@ impl Connection {
         });
     }
 
-    /// A copy of the shared state.
-    pub fn state(&self) -> State {
-        lock(&self.state).clone()
-    }
-
     /// The link at `now`, depending on `need` (see [`State::link`]).
-    pub fn link(&self, need: Option<Feed>, now: f64) -> Link {
+    pub(crate) fn link(&self, need: Option<Feed>, now: f64) -> Link {
         lock(&self.state).link(&self.spec, need, now)
     }
 
     /// Latest EE pose.
-    pub fn ee_pose(&self) -> Option<Stamped> {
+    pub(crate) fn ee_pose(&self) -> Option<Stamped> {
         lock(&self.state).ee.latest
     }
 
     /// Latest odometry.
-    pub fn odometry(&self) -> Option<Odometry> {
+    pub(crate) fn odometry(&self) -> Option<Odometry> {
         lock(&self.state).odom.latest
     }
 
     /// Latest localisation pose.
-    pub fn pose(&self) -> Option<Stamped> {
+    pub(crate) fn pose(&self) -> Option<Stamped> {
         lock(&self.state).pose.latest
     }
 
     /// Asks the task to stop (zero Twist, unadvertise, close) without waiting.
-    pub fn shutdown(&self) {
+    pub(crate) fn shutdown(&self) {
         self.shutdown_tx.send_replace(true);
     }
 
     /// Asks the task to stop and waits up to `limit` for it to finish; true when it did.
     /// Blocks the calling thread: call it from the control thread, not from async code.
-    pub fn close(&self, limit: Duration) -> bool {
+    pub(crate) fn close(&self, limit: Duration) -> bool {
         self.shutdown();
         let rx = self.done_rx.lock().unwrap_or_else(PoisonError::into_inner);
         matches!(

@@ -31,12 +31,12 @@ mod state;
 mod task;
 mod websocket;
 
-pub use control_end::Connection;
-pub use spec::{Feed, Spec};
-pub use state::{FeedState, Phase, State};
+pub(crate) use control_end::Connection;
+pub(crate) use spec::{Feed, Spec};
+pub(crate) use state::{Phase, State};
 
 /// The [`Link::kind`](crate::backend::Link::kind) of every rosbridge link.
-pub const KIND: &str = "rosbridge";
+pub(crate) const KIND: &str = "rosbridge";
 
 #[cfg(test)]
 mod tests;

@@ -17,7 +17,7 @@ const QUEUE_LENGTH: u32 = 1;
 
 /// What one connection serves, resolved once from the unit's config.
 #[derive(Clone, Debug)]
-pub struct Spec {
+pub(crate) struct Spec {
     /// Unit id.
     pub unit: String,
     /// Bridge URL.
@@ -86,7 +86,7 @@ impl LinkTexts {
 
 impl Spec {
     /// Resolves a validated config section; topics for parts the unit lacks are dropped.
-    pub fn new(
+    pub(crate) fn new(
         unit_id: &str,
         parts: RobotParts,
         config: &RosbridgeConfig,
@@ -132,7 +132,7 @@ impl Spec {
     }
 
     /// The advertise and subscribe ops that open a session, in order.
-    pub fn announce_ops(&self) -> Vec<Value> {
+    pub(crate) fn announce_ops(&self) -> Vec<Value> {
         let v = self.version;
         let mut ops = Vec::new();
         let advertised = [
@@ -198,7 +198,7 @@ impl Spec {
 
 /// A feedback stream the link can depend on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Feed {
+pub(crate) enum Feed {
     /// The arm's EE pose.
     EePose,
     /// The base's odometry.

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 /// Where the connection is.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Phase {
+pub(crate) enum Phase {
     /// Dialling the bridge.
     Connecting,
     /// Connected, topics announced, since this controller time.
@@ -29,7 +29,7 @@ pub enum Phase {
 
 /// The latest value of one feedback stream and how it has been going.
 #[derive(Clone, Debug, PartialEq)]
-pub struct FeedState<T> {
+pub(crate) struct FeedState<T> {
     /// Latest valid value.
     pub latest: Option<T>,
     /// Controller time the latest valid value arrived.
@@ -92,7 +92,7 @@ impl<T> FeedState<T> {
 
 /// Everything the task shares with the control loop.
 #[derive(Clone, Debug, PartialEq)]
-pub struct State {
+pub(crate) struct State {
     /// Connection phase.
     pub phase: Phase,
     /// EE pose feedback (`mount_from_ee`).
@@ -132,7 +132,7 @@ impl State {
     ///
     /// Runs on the control loop every tick: the detail is assembled from the spec's prepared
     /// texts and numbers, never formatted here (see [`Detail`]).
-    pub fn link(&self, spec: &Spec, need: Option<Feed>, now: f64) -> Link {
+    pub(crate) fn link(&self, spec: &Spec, need: Option<Feed>, now: f64) -> Link {
         let texts = &spec.texts;
         let since = match &self.phase {
             Phase::Connecting => return Link::down(KIND, &texts.connecting),
