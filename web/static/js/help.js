@@ -1,15 +1,19 @@
 // help.js — the help overlay (Back on the gamepad, H or ? on the keyboard, the Help button):
 // the gamepad layout as currently mapped, the keyboard and on-screen layouts, and a short
-// reminder of the mode groups and the safety rules. Generated from layout.js and the settings.
+// reminder of the mode groups and the safety rules. Generated from layout.js, the settings and
+// the server's rules (rules.js: the groups' traits, the watchdog).
 
 import { el } from './ui.js';
 import { ACTIONS, AXES, AXIS_LABELS, KEYBOARD, ONSCREEN, keyName } from './layout.js';
 import { bindingName } from './gamepad.js';
+import { allGroups } from './rules.js';
+import { whatMoves } from './mode.js';
+import { pickText } from './units.js';
 
 function table(rows, head) {
   return el('table', { class: 'help-table' },
     el('thead', {}, el('tr', {}, ...head.map((h) => el('th', { text: h })))),
-    el('tbody', {}, ...rows.map(([a, b]) => el('tr', {}, el('td', { text: a }), el('td', { text: b })))));
+    el('tbody', {}, ...rows.map((cells) => el('tr', {}, ...cells.map((text) => el('td', { text }))))));
 }
 
 export class Help {
@@ -42,15 +46,8 @@ export class Help {
         el('section', {},
           el('h3', { text: 'On screen (mouse, pen or touch)' }), table(ONSCREEN, ['control', 'action']),
           el('h3', { text: 'Mode groups (paper, Table 1)' }),
-          table([
-            ['1', 'one arm (EE in world axes) or one base (body velocity)'],
-            ['2', 'one base moves, the object stays fixed in the world'],
-            ['3', 'one base moves and carries the object; the other arms follow'],
-            ['4', 'two or more arms move the object together'],
-            ['5', 'several bases move in formation carrying the object'],
-            ['6', 'several bases move in formation, the object stays fixed'],
-          ], ['group', 'what moves']),
-          el('p', { class: 'help-note', text: 'Direct selection: click a unit in the view or the unit list. Group 1: the clicked arm or base. Groups 2/3: its base. Groups 4–6: click to build a set (first picked base leads), then Apply. Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.' }))),
+          table(allGroups().map((t) => [String(t.group), whatMoves(t), pickText(t)]), ['group', 'what moves', 'a click picks']),
+          el('p', { class: 'help-note', text: 'Direct selection: click a unit in the view or the unit list; the table says what a click picks in each group. Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.' }))),
     ));
   }
 

@@ -17,6 +17,7 @@ import { KeyboardInput } from './keyboard.js';
 import { InputController } from './input.js';
 import { Deck } from './onscreen.js';
 import { el, setText, toast } from './ui.js';
+import { setHello } from './rules.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -199,6 +200,7 @@ function applyRole(role) {
 
 function setSystem(h) {
   hello = h;
+  setHello(h);
   setText($('system-name'), h.system.name);
   document.title = `coop-teleop · ${h.system.name}`;
   parts = new Map();

@@ -1,15 +1,70 @@
 // mode.js — the mode banner: the group number and the paper's name, the targets, the position
 // in the cycle (`index+1 / count`) and inside the group, the six groups with the current one
 // highlighted and absent ones greyed (clickable for the operator: direct group selection), and
-// one line saying what the sticks do in this mode.
+// one line saying what the sticks do in this mode. What a group does comes from its traits in
+// `hello.groups` (rules.js), never from its number.
 
 import { el, setText, setClass, count } from './ui.js';
+import { traitsOf } from './rules.js';
 
-/** Short names for the group strip. */
-const SHORT = {
-  1: 'Individual', 2: 'Base about fixed object', 3: 'Base carries object',
-  4: 'Cooperative', 5: 'Bases carry object', 6: 'Bases about fixed object',
-};
+/** A short name for the group strip, from what the group moves (null: use the paper's name). */
+function shortName(t) {
+  if (t.stick === 'target') return 'Individual';
+  if (t.stick === 'object_twist') return 'Cooperative';
+  const several = t.targets === 'bases';
+  const who = several ? 'Bases' : 'Base';
+  if (t.object === 'carried') return `${who} ${several ? 'carry' : 'carries'} object`;
+  if (t.object === 'fixed') return `${who} about fixed object`;
+  return null;
+}
+
+/** What moves in a group, in a few words (the help's table). */
+export function whatMoves(t) {
+  if (t.stick === 'target') return 'one arm (EE in world axes) or one base (body velocity)';
+  if (t.stick === 'object_twist') return `${t.min_targets} or more arms move the object together`;
+  const who = t.targets === 'bases' ? 'several bases move in formation' : 'one base moves';
+  if (t.object === 'carried') return `${who}, carrying the object`;
+  if (t.object === 'fixed') return `${who}, the object stays fixed in the world`;
+  return who;
+}
+
+/** What the left and right sticks do to a base `id` (holonomic or skid-steer). */
+function driving(id, parts) {
+  const holo = parts.get(id)?.cfg?.kind !== 'skid_steer';
+  return holo
+    ? `Left stick drives ${id} (forward/back, sideways) · right stick ◀▶ turns`
+    : `Left stick ▲▼ drives ${id} forward/back (skid-steer: no sideways) · right stick ◀▶ turns`;
+}
+
+/** The sticks drive one part: the targeted arm's end effector or the targeted base. */
+function explainTarget(id, parts) {
+  const p = parts.get(id);
+  if (!p) return '';
+  if (p.kind === 'arm') {
+    return `Left stick + RT/LT move ${id}'s end effector (world x/y/z) · right stick + D-pad ◀▶ turn it (yaw/pitch/roll) · nothing else moves`;
+  }
+  return `${driving(id, parts)} · nothing else moves`;
+}
+
+/** The sticks move the object (a twist), in the axes the options say. */
+function explainTwist(options) {
+  const tr = options?.translation_axes === 'local' ? 'object' : 'world';
+  const rot = options?.rotation_axes === 'world' ? 'world' : 'object';
+  return `Left stick + RT/LT move the object (${tr} axes) · right stick + D-pad ◀▶ rotate it about its centre (${rot} axes, X toggles) · bases stand still`;
+}
+
+/** The sticks drive a base (the leader of a formation when the group has one). */
+function explainBase(t, lead, parts) {
+  const carried = t.object === 'carried';
+  if (t.leader) {
+    return `${driving(lead, parts)} as leader · ${carried
+      ? 'the other bases keep formation and carry the object with it'
+      : 'the others keep formation; the object stays fixed in the world, the arms compensate'}`;
+  }
+  return `${driving(lead, parts)} · ${carried
+    ? 'the object moves rigidly with it; the other grasping arms follow it'
+    : 'the object stays fixed in the world; the grasping arms compensate'}`;
+}
 
 /**
  * One line on what the sticks do now.
@@ -18,39 +73,13 @@ const SHORT = {
  * @param {Map<string, object>} parts part id → {kind:'arm'|'base', cfg}
  */
 export function explain(mode, options, parts) {
-  const t = mode.targets ?? [];
-  const lead = mode.leader ?? t[0];
-  const driving = (id) => {
-    const p = parts.get(id);
-    const holo = p?.cfg?.kind !== 'skid_steer';
-    return holo
-      ? `Left stick drives ${id} (forward/back, sideways) · right stick ◀▶ turns`
-      : `Left stick ▲▼ drives ${id} forward/back (skid-steer: no sideways) · right stick ◀▶ turns`;
-  };
-  switch (mode.group) {
-    case 1: {
-      const p = parts.get(t[0]);
-      if (!p) return '';
-      if (p.kind === 'arm') {
-        return `Left stick + RT/LT move ${t[0]}'s end effector (world x/y/z) · right stick + D-pad ◀▶ turn it (yaw/pitch/roll) · nothing else moves`;
-      }
-      return `${driving(t[0])} · nothing else moves`;
-    }
-    case 2:
-      return `${driving(lead)} · the object stays fixed in the world; the grasping arms compensate`;
-    case 3:
-      return `${driving(lead)} · the object moves rigidly with it; the other grasping arms follow it`;
-    case 4: {
-      const tr = options?.translation_axes === 'local' ? 'object' : 'world';
-      const rot = options?.rotation_axes === 'world' ? 'world' : 'object';
-      return `Left stick + RT/LT move the object (${tr} axes) · right stick + D-pad ◀▶ rotate it about its centre (${rot} axes, X toggles) · bases stand still`;
-    }
-    case 5:
-      return `${driving(lead)} as leader · the other bases keep formation and carry the object with it`;
-    case 6:
-      return `${driving(lead)} as leader · the others keep formation; the object stays fixed in the world, the arms compensate`;
-    default:
-      return '';
+  const t = traitsOf(mode.group);
+  const targets = mode.targets ?? [];
+  switch (t.stick) {
+    case 'target': return explainTarget(targets[0], parts);
+    case 'object_twist': return explainTwist(options);
+    case 'base_velocity': return explainBase(t, mode.leader ?? targets[0], parts);
+    default: return '';
   }
 }
 
@@ -82,7 +111,6 @@ export class ModeBanner {
 
   /** Builds the group strip from `hello.groups`; interactive for the operator. */
   setGroups(groups, interactive) {
-    this.groupsInfo = groups;
     this.interactive = interactive;
     this.groups = groups.map((g) => {
       const absent = g.count === 0;
@@ -93,7 +121,7 @@ export class ModeBanner {
       };
       const body = [
         el('span', { class: 'chip-num', text: String(g.group) }),
-        el('span', { class: 'chip-name', text: SHORT[g.group] ?? g.name }),
+        el('span', { class: 'chip-name', text: shortName(traitsOf(g.group)) ?? g.name }),
         el('span', { class: 'chip-count', text: absent ? 'absent' : count(g.count) }),
       ];
       const node = interactive && !absent
@@ -113,9 +141,10 @@ export class ModeBanner {
     const key = mode.targets.join(',') + '|' + mode.leader;
     if (this.targetsKey !== key) {
       this.targetsKey = key;
+      const leads = (t) => traitsOf(mode.group).leader && t === mode.leader;
       this.targets.replaceChildren(...mode.targets.map((t) => el('span', {
-        class: `target-chip${mode.group >= 5 && t === mode.leader ? ' leader' : ''}`,
-        text: mode.group >= 5 && t === mode.leader ? `${t} · leader` : t,
+        class: `target-chip${leads(t) ? ' leader' : ''}`,
+        text: leads(t) ? `${t} · leader` : t,
       })));
     }
     setText(this.position, `mode ${count(mode.index + 1)} / ${count(mode.count)}`);

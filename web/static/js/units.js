@@ -1,9 +1,21 @@
 // units.js — direct mode selection and the unit list. Clicking a unit (in the 3D view or in the
-// list) sets the target set of the current group: group 1 the clicked arm or base; groups 2/3
-// the unit's base; group 4 toggles arms into a pending set, groups 5/6 toggle bases (the first
-// picked leads), then Apply sends it. The list shows every unit with its parts' state.
+// list) sets the target set of the current group, as the group's traits (rules.js) say: a group
+// of one part takes the clicked arm or base; a group of one base the unit's base; a group of arms
+// or bases toggles the unit's arm or base into a pending set (the first picked leads where the
+// group has a leader), then Apply sends it. The list shows every unit with its parts' state.
 
 import { el, setText, num, toast } from './ui.js';
+import { takesSet, traitsOf } from './rules.js';
+
+/** The part kind ('arm' | 'base') a group of `targets` "base", "arms" or "bases" takes. */
+function partKind(t) { return t.targets === 'arms' ? 'arm' : 'base'; }
+
+/** What a click on a unit picks in a group (the help's table). */
+export function pickText(t) {
+  if (t.targets === 'part') return 'the clicked arm or base';
+  if (!takesSet(t)) return 'its base';
+  return `a set of ${t.targets}${t.leader ? ' (the first picked leads)' : ''}, then Apply`;
+}
 
 export class Selection extends EventTarget {
   /** @param {(msg:object)=>boolean} send */
@@ -41,31 +53,32 @@ export class Selection extends EventTarget {
     const mode = this.mode;
     if (!u || !mode) return;
     const g = mode.group;
-    const need = (kind) => {
-      const p = u[kind];
-      if (!p) toast(`${unitId} has no ${kind === 'arm' ? 'arm' : 'mobile base'}: group ${g} needs ${kind === 'arm' ? 'arms' : 'bases'}`, 'warn');
-      return p?.id ?? null;
-    };
-    if (g === 1) {
+    const t = traitsOf(g);
+    if (t.targets === 'part') {
       const p = (part && u[part]) ? u[part] : (u.arm ?? u.base);
-      this.send({ type: 'select', group: 1, targets: [p.id] });
-    } else if (g === 2 || g === 3) {
-      const id = need('base');
-      if (id) this.send({ type: 'select', group: g, targets: [id] });
-    } else {
-      const id = need(g === 4 ? 'arm' : 'base');
-      if (!id) return;
-      if (this.group !== g) { this.pending = []; this.group = g; }
-      const i = this.pending.indexOf(id);
-      if (i >= 0) this.pending.splice(i, 1);
-      else this.pending.push(id);
-      this.changed();
+      this.send({ type: 'select', group: g, targets: [p.id] });
+      return;
     }
+    const kind = partKind(t);
+    const id = u[kind]?.id;
+    if (!id) {
+      toast(`${unitId} has no ${kind === 'arm' ? 'arm' : 'mobile base'}: group ${g} needs ${kind}s`, 'warn');
+      return;
+    }
+    if (!takesSet(t)) {
+      this.send({ type: 'select', group: g, targets: [id] });
+      return;
+    }
+    if (this.group !== g) { this.pending = []; this.group = g; }
+    const i = this.pending.indexOf(id);
+    if (i >= 0) this.pending.splice(i, 1);
+    else this.pending.push(id);
+    this.changed();
   }
 
   /** Seeds the pending set with the current targets (to edit them). */
   editCurrent() {
-    if (!this.mode || this.mode.group < 4) return;
+    if (!this.mode || !takesSet(traitsOf(this.mode.group))) return;
     this.group = this.mode.group;
     this.pending = [...this.mode.targets];
     this.changed();
@@ -74,15 +87,16 @@ export class Selection extends EventTarget {
   apply() {
     const g = this.group;
     if (g === null) return;
-    if (this.pending.length < 2) {
-      toast(`group ${g} needs at least two ${g === 4 ? 'arms' : 'bases'}`, 'warn');
+    const t = traitsOf(g);
+    if (this.pending.length < t.min_targets) {
+      toast(`group ${g} needs at least ${t.min_targets} ${t.targets}`, 'warn');
       return;
     }
     if (this.send({ type: 'select', group: g, targets: [...this.pending] })) this.clear();
   }
 }
 
-/** The bar above the deck in groups 4–6: what is picked, Apply / Clear. */
+/** The bar above the deck in groups that take a set: what is picked, Apply / Clear. */
 export class PendingBar {
   constructor(root, selection) {
     this.root = root;
@@ -95,18 +109,19 @@ export class PendingBar {
   }
 
   update(mode) {
-    const g = mode?.group ?? 0;
-    const show = g >= 4;
+    const t = mode ? traitsOf(mode.group) : null;
+    const show = Boolean(t && takesSet(t));
     this.root.hidden = !show;
     if (!show) return;
-    const what = g === 4 ? 'arms' : 'bases';
-    const p = this.sel.group === g ? this.sel.pending : [];
+    const what = t.targets;
+    const min = t.min_targets;
+    const p = this.sel.group === mode.group ? this.sel.pending : [];
     if (p.length === 0) {
-      setText(this.text, `Pick ${what} (two or more${g >= 5 ? ', first leads' : ''}) in the view or list, then Apply`);
+      setText(this.text, `Pick ${what} (${min} or more${t.leader ? ', first leads' : ''}) in the view or list, then Apply`);
     } else {
-      setText(this.text, `Picked ${p.length} ${what}: ${p.join(', ')}${g >= 5 ? ` — ${p[0]} leads` : ''}${p.length < 2 ? ' — pick at least one more' : ''}`);
+      setText(this.text, `Picked ${p.length} ${what}: ${p.join(', ')}${t.leader ? ` — ${p[0]} leads` : ''}${p.length < min ? ` — pick at least ${min - p.length} more` : ''}`);
     }
-    this.applyBtn.disabled = p.length < 2;
+    this.applyBtn.disabled = p.length < min;
     this.clearBtn.disabled = p.length === 0;
   }
 }
@@ -152,15 +167,16 @@ export class UnitList {
     const grasp = new Set(s.mode.grasp ?? []);
     const limited = new Set((s.safety.limits ?? []).map((l) => l.part));
     const pend = new Set(pending);
+    const t = traitsOf(s.mode.group);
     for (const r of s.robots) {
       const row = this.rows.get(r.id);
       if (!row) continue;
       const paint = (chip, data, id, info, danger) => {
         if (!chip) return;
         chip.classList.toggle('target', targets.has(id));
-        chip.classList.toggle('leader', s.mode.group >= 5 && s.mode.leader === id);
+        chip.classList.toggle('leader', t.leader && s.mode.leader === id);
         chip.classList.toggle('pending', pend.has(id));
-        chip.classList.toggle('grasp', s.mode.group >= 2 && grasp.has(id));
+        chip.classList.toggle('grasp', t.cooperative && grasp.has(id));
         chip.classList.toggle('danger', danger || limited.has(id));
         setText(chip.lastChild, info);
       };

@@ -8,6 +8,7 @@
 import * as THREE from 'three';
 import { axesTriad, linkMesh, setLink } from './view.js';
 import { el, num, setText, splitPart } from './ui.js';
+import { traitsOf } from './rules.js';
 
 export const COLOURS = {
   base: 0x344056, baseEdge: 0x7f8ea8, arm: 0x9aa7bf,
@@ -235,11 +236,12 @@ export class World {
     const targets = new Set(mode.targets);
     const grasp = new Set(mode.grasp ?? []);
     const pending = new Set(ui.pending ?? []);
-    const cooperative = mode.group >= 2;
+    const traits = traitsOf(mode.group);
+    const cooperative = traits.cooperative;
     const limiting = new Map();
     for (const l of s.safety.limits ?? []) if (!limiting.has(l.part)) limiting.set(l.part, l);
     const robots = new Map(s.robots.map((r) => [r.id, r]));
-    const involvedArms = this.involvedArms(mode, grasp);
+    const involvedArms = this.involvedArms(mode, traits, grasp);
     const box = new THREE.Box3();
     for (const u of this.units.values()) {
       const r = robots.get(u.id);
@@ -278,10 +280,10 @@ export class World {
         u.base.bodyMat.opacity = untracked ? 0.35 : 0.95;
         u.base.edgeMat.color.setHex(edge);
         if (isTarget) {
-          if (mode.group >= 5) tags.push([mode.leader === partId ? 'LEADER' : 'FOLLOWER', 'target']);
+          if (traits.leader) tags.push([mode.leader === partId ? 'LEADER' : 'FOLLOWER', 'target']);
           else tags.push(['BASE', 'target']);
         }
-        if (pendingIdx >= 0) tags.push([mode.group >= 5 && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
+        if (pendingIdx >= 0) tags.push([traits.leader && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
         if (untracked) tags.push(['UNTRACKED', 'danger']);
         if (down) tags.push(['BASE LINK DOWN', 'danger']);
         if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')}`, 'danger']);
@@ -390,17 +392,20 @@ export class World {
     this.view.requestRender();
   }
 
-  /** Arms whose reach matters in this mode (reach shells "on request"). */
-  involvedArms(mode, grasp) {
+  /**
+   * Arms whose reach matters in this mode (reach shells "on request"): the targeted part's arm
+   * (a targeted base carries its unit's arm), the targeted arms, or else the grasping arms.
+   */
+  involvedArms(mode, traits, grasp) {
     const out = new Set();
-    if (mode.group === 1) {
+    if (traits.targets === 'part') {
       for (const t of mode.targets) {
         const { unit, part } = splitPart(t);
         const cfg = this.units.get(unit)?.cfg;
         if (part === 'arm') out.add(t);
         else if (cfg?.arm) out.add(cfg.arm.id);
       }
-    } else if (mode.group === 4) {
+    } else if (traits.targets === 'arms') {
       for (const t of mode.targets) out.add(t);
     } else {
       for (const g of grasp) out.add(g);

@@ -1,0 +1,52 @@
+// rules.js — what the server's `hello` says the console must follow, so that no module copies a
+// rule of the server: each mode group's traits (`hello.groups`: what it targets, whether the first
+// base leads, whether the arms hold one object, what the object and the sticks do). A field the
+// hello lacks is a bug on one side or the other: it is logged once as a console warning and a
+// conservative value stands in.
+
+/** Traits of a group the hello does not describe (or a trait it leaves out): one part, nothing held. */
+const UNKNOWN_GROUP = {
+  name: '', count: 0, targets: 'part', min_targets: 1, max_targets: 0, leader: false,
+  moves_bases: 'no', cooperative: false, object: 'none', stick: 'target',
+};
+
+const warned = new Set();
+
+/** Logs `message` as a console warning, once per `key`. */
+export function warnOnce(key, message) {
+  if (warned.has(key)) return;
+  warned.add(key);
+  console.warn(`coop-teleop: ${message}`);
+}
+
+let groups = new Map();
+
+/** Takes the rules of a new `hello`. */
+export function setHello(hello) {
+  if (!Array.isArray(hello.groups)) warnOnce('groups', 'hello.groups is missing: every group is treated as one part, nothing held');
+  groups = new Map((hello.groups ?? []).map((g) => [g.group, complete(g)]));
+}
+
+function complete(g) {
+  const out = { ...g };
+  for (const [k, v] of Object.entries(UNKNOWN_GROUP)) {
+    if (typeof g[k] === typeof v) continue;
+    warnOnce(`groups.${g.group}.${k}`, `hello.groups has no ${k} for group ${g.group}: using ${JSON.stringify(v)}`);
+    out[k] = v;
+  }
+  return out;
+}
+
+/** The traits of mode group `group`, as the hello states them. */
+export function traitsOf(group) {
+  const g = groups.get(group);
+  if (g) return g;
+  warnOnce(`group ${group}`, `hello.groups does not describe group ${group}: treated as one part, nothing held`);
+  return { ...UNKNOWN_GROUP, group };
+}
+
+/** Every group the hello describes, in its order. */
+export function allGroups() { return [...groups.values()]; }
+
+/** Whether a group's targets are a set picked one by one (arms or bases), not a single part. */
+export function takesSet(traits) { return traits.targets === 'arms' || traits.targets === 'bases'; }
