@@ -3,11 +3,7 @@
 // part limits the motion and its margin, grasp strain, localisation, and (operator) the input
 // devices with the command rate actually sent.
 
-import { el, setText, num } from './ui.js';
-
-const LIMIT_UNITS = {
-  reach: 'm', speed: 'm/s', angular_speed: 'rad/s', base_velocity: '', base_accel: '', follower_speed: 'm/s',
-};
+import { el, setText, num, limitMargin } from './ui.js';
 
 class Row {
   constructor(label, id) {
@@ -95,12 +91,12 @@ export class StatusPanel {
     r.step.set(`${Math.round(scale * 100)} %`, scale < 0.999 ? 'warn' : 'ok');
 
     const limits = sf.limits ?? [];
-    const lkey = limits.map((l) => `${l.part}:${l.kind}:${num(l.margin, 3)}`).join('|');
+    const lkey = limits.map((l) => `${l.part}:${l.kind}:${limitMargin(l)}`).join('|');
     if (this.lkey !== lkey) {
       this.lkey = lkey;
       this.limits.replaceChildren(...(limits.length
         ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
-          el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${num(l.margin, 3)} ${LIMIT_UNITS[l.kind] ?? ''}`))
+          el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${limitMargin(l)}`))
         : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
     }
     const freeze = sf.freeze ?? [];

@@ -1,5 +1,8 @@
 // ui.js — small DOM helpers shared by the panels: element construction, toasts, number
-// formatting, and part-id helpers. No state of its own beyond the toast container.
+// formatting (limit margins in their units), and part-id helpers. No state of its own beyond the
+// toast container.
+
+import { warnOnce } from './rules.js';
 
 /**
  * Creates an element. `attrs`: `class`, `text`, `dataset` (object), `on` (event → handler),
@@ -61,6 +64,19 @@ export function toast(message, kind = 'info', ttl = 4500) {
 export function num(v, digits = 2) {
   if (v === null || v === undefined || !Number.isFinite(v)) return '—';
   return v.toFixed(digits).replace('-', '−');
+}
+
+/**
+ * A limit's margin (`state.safety.limits[]`) in the unit the state gives it: "m", "m/s" and
+ * "rad/s" as numbers, "fraction" (of the limit) as a percentage ("−12 %").
+ */
+export function limitMargin(l) {
+  if (l.unit === 'fraction') return `${num(l.margin * 100, 0)} % of the limit`;
+  if (typeof l.unit !== 'string') {
+    warnOnce(`limit unit ${l.kind}`, `a ${l.kind} limit came without its unit: its margin is shown bare`);
+    return `${num(l.margin, 3)} (unit unknown)`;
+  }
+  return `${num(l.margin, 3)} ${l.unit}`;
 }
 
 /** Large integers (mode counts) with thin-space grouping; huge ones in exponent form. */

@@ -7,7 +7,7 @@
 
 import * as THREE from 'three';
 import { axesTriad, linkMesh, setLink } from './view.js';
-import { el, num, setText, splitPart } from './ui.js';
+import { el, limitMargin, num, setText, splitPart } from './ui.js';
 import { traitsOf } from './rules.js';
 
 export const COLOURS = {
@@ -366,7 +366,7 @@ export class World {
         else if (cooperative && grasp.has(partId)) tags.push(['GRASP', 'grasp']);
         if (pendingIdx >= 0) tags.push([`PICK ${pendingIdx + 1}`, 'pending']);
         if (down) tags.push(['ARM LINK DOWN', 'danger']);
-        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${num(limited.margin, 3)}`, 'danger']);
+        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${limitMargin(limited)}`, 'danger']);
         const reachLimited = limited?.kind === 'reach';
         const showShell = mountOk && ((ui.showReach && involvedArms.has(partId)) || reachLimited);
         A.shell.visible = showShell;
