@@ -1,8 +1,20 @@
 // rules.js — what the server's `hello` says the console must follow, so that no module copies a
 // rule of the server: each mode group's traits (`hello.groups`: what it targets, whether the first
-// base leads, whether the arms hold one object, what the object and the sticks do). A field the
-// hello lacks is a bug on one side or the other: it is logged once as a console warning and a
-// conservative value stands in.
+// base leads, whether the arms hold one object, what the object and the sticks do) and the
+// settings in `hello.control` and `hello.server` (watchdog, command rate, strain thresholds).
+// No DOM: the link worker reads it too. A field the hello lacks is a bug on one side or the
+// other: it is logged once as a console warning and a conservative value stands in.
+
+/** Stand-ins for missing settings, each the careful choice. */
+const CONSERVATIVE = {
+  // Shorter than the server's default: a stalled page's input is zeroed sooner.
+  'control.watchdog_s': 0.1,
+  // The protocol's default rate, which the server's default message limit allows twice over.
+  'server.command_rate_hz': 50,
+  // Zero: any strain is shown as beyond both thresholds rather than as fine.
+  'control.strain.warn_m': 0,
+  'control.strain.freeze_m': 0,
+};
 
 /** Traits of a group the hello does not describe (or a trait it leaves out): one part, nothing held. */
 const UNKNOWN_GROUP = {
@@ -19,10 +31,21 @@ export function warnOnce(key, message) {
   console.warn(`coop-teleop: ${message}`);
 }
 
+/** The setting at `path` (one of CONSERVATIVE's, e.g. 'control.watchdog_s') of `hello`. */
+export function field(hello, path) {
+  const conservative = CONSERVATIVE[path];
+  const v = path.split('.').reduce((o, k) => o?.[k], hello);
+  if (typeof v === typeof conservative) return v;
+  warnOnce(path, `hello.${path} is missing: using ${conservative}`);
+  return conservative;
+}
+
+let current = null;
 let groups = new Map();
 
 /** Takes the rules of a new `hello`. */
 export function setHello(hello) {
+  current = hello;
   if (!Array.isArray(hello.groups)) warnOnce('groups', 'hello.groups is missing: every group is treated as one part, nothing held');
   groups = new Map((hello.groups ?? []).map((g) => [g.group, complete(g)]));
 }
@@ -36,6 +59,9 @@ function complete(g) {
   }
   return out;
 }
+
+/** A setting of the current hello (see `field`). */
+export function rule(path) { return field(current, path); }
 
 /** The traits of mode group `group`, as the hello states them. */
 export function traitsOf(group) {

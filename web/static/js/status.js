@@ -1,9 +1,14 @@
 // status.js — the status panel: connection and role, round-trip latency, observers, the
 // safety state (deadman, e-stop, watchdog, re-arm, freezes), tracking and link per base, which
-// part limits the motion and its margin, grasp strain, localisation, and (operator) the input
-// devices with the command rate actually sent.
+// part limits the motion and its margin, grasp strain against the strain guard's thresholds
+// (hello.control.strain), localisation, and (operator) the input devices with the command rate
+// actually sent.
 
 import { el, setText, num, limitMargin } from './ui.js';
+import { rule } from './rules.js';
+
+/** A length in millimetres with at most three significant digits ("6 mm", "0.001 mm"). */
+const mm = (m) => `${Number((m * 1000).toPrecision(3))} mm`;
 
 class Row {
   constructor(label, id) {
@@ -44,7 +49,7 @@ export class StatusPanel {
       row('localisation', 'Localisation'), this.tracking);
     const object = el('section', { class: 'st-section' },
       el('h3', { text: 'Object' }),
-      row('object', 'State'), row('strain', 'Grasp strain'));
+      row('object', 'State'), row('strain', 'Grasp strain'), row('guard', 'Strain guard'));
     // Safety and the object first; the unit list sits between (index.html), the rest below it.
     root.top.replaceChildren(safety, object);
     root.bottom.replaceChildren(tracking, link, this.inputSection);
@@ -122,14 +127,17 @@ export class StatusPanel {
     if (!sf.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
 
     const o = s.object;
+    const warnAt = rule('control.strain.warn_m');
+    const freezeAt = rule('control.strain.freeze_m');
+    r.guard.set(`warn ${mm(warnAt)} · freeze ${mm(freezeAt)}`, 'muted');
     if (!o) {
       r.object.set('none', 'muted');
       r.strain.set('—', 'muted');
     } else {
       r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
-      const mm = o.grasp_strain * 1000;
-      const level = !o.held ? 'muted' : mm < 2 ? 'ok' : mm < 10 ? 'warn' : 'danger';
-      r.strain.set(`${num(mm, 2)} mm (${o.strain_source})`, level);
+      const strain = o.grasp_strain;
+      const level = !o.held ? 'muted' : strain > freezeAt ? 'danger' : strain > warnAt ? 'warn' : 'ok';
+      r.strain.set(`${num(strain * 1000, 2)} mm (${o.strain_source})`, level);
     }
   }
 
