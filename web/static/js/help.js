@@ -6,7 +6,7 @@
 import { el } from './ui.js';
 import { ACTIONS, AXES, AXIS_LABELS, KEYBOARD, ONSCREEN, keyName } from './layout.js';
 import { bindingName } from './gamepad.js';
-import { allGroups } from './rules.js';
+import { allGroups, hasHello, rule } from './rules.js';
 import { whatMoves } from './mode.js';
 import { pickText } from './units.js';
 
@@ -39,7 +39,7 @@ export class Help {
       el('div', { class: 'help-head' }, el('h2', { text: 'Controls' }), close),
       el('p', { class: 'help-lead' },
         'Nothing moves unless the deadman is held (LB · Space · HOLD TO ENABLE). After connecting, after an e-stop reset and after a change of operator, release it once and press it again. ',
-        'Commands older than 0.2 s count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.'),
+        `Commands older than ${hasHello() ? `${rule('control.watchdog_s')} s` : "the server's watchdog time"} count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.`),
       el('div', { class: 'help-grid' },
         el('section', {}, el('h3', { text: `Gamepad (standard mapping, deadzone ${Math.round(this.settings.deadzone * 100)} %)` }), table(padRows, ['control', 'action'])),
         el('section', {}, el('h3', { text: 'Keyboard (hold Space to enable)' }), table(keyRows, ['key', 'action'])),

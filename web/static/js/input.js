@@ -1,12 +1,13 @@
 // input.js — the operator's input. Samples the gamepad, the keyboard and the on-screen deck at
-// 50 Hz, merges them into one command {axes[6], deadman}, applies the speed scale and
-// precision, fires press-edge actions, and hands the command to the link worker, which sends
-// `command` at a steady 50 Hz while this page operates. On page hide, window blur or gamepad
+// the server's command rate (hello.server.command_rate_hz), merges them into one command
+// {axes[6], deadman}, applies the speed scale and precision, fires press-edge actions, and hands
+// the command to the link worker, which sends `command` at that rate, steadily, while this page
+// operates. On page hide, window blur or gamepad
 // disconnect it pauses: a zero command with the deadman released goes out at once, and zeros
 // keep going out until every deadman input has been released and the page is visible and
 // focused again.
 
-import { AXES, ACTIONS, COMMAND_HZ, SPEED } from './layout.js';
+import { AXES, ACTIONS, SPEED } from './layout.js';
 import { activePad, isCapturing, readPad } from './gamepad.js';
 
 const PRESS_ACTIONS = Object.entries(ACTIONS).filter(([, a]) => a.kind === 'press').map(([n]) => n);
@@ -50,15 +51,16 @@ export class InputController extends EventTarget {
     window.addEventListener('gamepaddisconnected', this.onPadGone);
   }
 
-  start() {
+  /** Samples the inputs `hz` times a second from now on (the server's command rate). */
+  start(hz) {
+    this.period = 1000 / hz;
     if (this.timer) return;
-    const period = 1000 / COMMAND_HZ;
     let next = performance.now();
     const loop = () => {
       this.tick();
-      next += period;
+      next += this.period;
       const now = performance.now();
-      if (next < now - 5 * period) next = now; // throttled (hidden tab): do not burst to catch up
+      if (next < now - 5 * this.period) next = now; // throttled (hidden tab): do not burst to catch up
       this.timer = setTimeout(loop, Math.max(0, next - now));
     };
     loop();
@@ -137,7 +139,7 @@ export class InputController extends EventTarget {
     const axes = deadman ? raw.map((v) => Math.round(clamp1(v * scale) * 1e4) / 1e4 || 0) : [0, 0, 0, 0, 0, 0];
     const released = this.last.deadman && !deadman;
     this.last = { axes, deadman, raw, deadmanInput, precision };
-    // A release goes out at once, not on the link's next 20 ms slot.
+    // A release goes out at once, not in the link's next command slot.
     this.conn.setInput(axes, deadman, this.sending(), released);
     this.dispatchEvent(new CustomEvent('tick', { detail: this.last }));
   }

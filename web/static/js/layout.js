@@ -122,5 +122,3 @@ export const ONSCREEN = [
 export const SPEED = { min: 0.1, max: 1.0, step: 0.1, default: 1.0, precision: 0.25 };
 /** Default stick deadzone (the server's gilrs pad uses the same default). */
 export const DEFAULT_DEADZONE = 0.1;
-/** Command rate while operating, Hz (hello.server.command_rate_hz). */
-export const COMMAND_HZ = 50;

@@ -1,18 +1,20 @@
 // link.worker.js — runs the WebSocket link off the page's main thread (a module worker), so the
-// operator's command stream keeps its steady 50 Hz however long the page takes to render a
-// frame (software-rendered big screens, busy machines). It owns the Connection, forwards its
-// events to the page (coalescing `state`: the page gets the newest one when it is ready), and
-// sends `command` at the server's command rate (50 Hz) from the latest input the page posted. An input older than the
-// server's watchdog period (the page stalled) is replaced by a zero command with the deadman
+// operator's command stream keeps its steady rate however long the page takes to render a frame
+// (software-rendered big screens, busy machines). It owns the Connection, forwards its events to
+// the page (coalescing `state`: the page gets the newest one when it is ready), and from the
+// first `hello` on sends `command` at the server's command rate (hello.server.command_rate_hz)
+// from the latest input the page posted. An input older than the server's watchdog period
+// (hello.control.watchdog_s: the page stalled) is replaced by a zero command with the deadman
 // released, so a frozen page never keeps a robot moving.
 
 import { Connection } from './connection.js';
+import { field } from './rules.js';
 
-let periodMs = 20;
+let periodMs = null;
 let conn = null;
 let input = { axes: [0, 0, 0, 0, 0, 0], deadman: false, at: 0 };
 let enabled = false;
-let staleMs = 200;
+let staleMs = null;
 let seq = 0;
 const sent = [];
 let stateWaiting = null;
@@ -51,10 +53,7 @@ function start({ token, takeover }) {
   conn = new Connection({ token, takeover });
   for (const type of ['status', 'hello', 'role', 'error', 'pong']) {
     conn.addEventListener(type, (e) => {
-      if (type === 'hello') {
-        staleMs = Math.max(50, (e.detail.control?.watchdog_s ?? 0.2) * 1000);
-        periodMs = 1000 / Math.min(100, Math.max(10, e.detail.server?.command_rate_hz ?? 50));
-      }
+      if (type === 'hello') follow(e.detail);
       post('link', snapshot());
       post(type, e.detail);
     });
@@ -65,6 +64,19 @@ function start({ token, takeover }) {
     post('state', e.detail);
   });
   conn.connect();
+  setInterval(() => post('link', snapshot()), 250);
+}
+
+/** Takes the watchdog and the command rate of a `hello`; the first one starts the stream. */
+function follow(hello) {
+  staleMs = field(hello, 'control.watchdog_s') * 1000;
+  const first = periodMs === null;
+  periodMs = 1000 / field(hello, 'server.command_rate_hz');
+  if (first) stream();
+}
+
+/** Sends a command every `periodMs`, steadily (a late slot is not made up in a burst). */
+function stream() {
   let next = performance.now();
   const loop = () => {
     sendCommand(false);
@@ -74,7 +86,6 @@ function start({ token, takeover }) {
     setTimeout(loop, Math.max(0, next - now));
   };
   loop();
-  setInterval(() => post('link', snapshot()), 250);
 }
 
 self.onmessage = (e) => {

@@ -17,7 +17,7 @@ import { KeyboardInput } from './keyboard.js';
 import { InputController } from './input.js';
 import { Deck } from './onscreen.js';
 import { el, setText, toast } from './ui.js';
-import { setHello } from './rules.js';
+import { rule, setHello } from './rules.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -201,6 +201,7 @@ function applyRole(role) {
 function setSystem(h) {
   hello = h;
   setHello(h);
+  input.start(rule('server.command_rate_hz'));
   setText($('system-name'), h.system.name);
   document.title = `coop-teleop · ${h.system.name}`;
   parts = new Map();
@@ -237,7 +238,7 @@ function alerts() {
     if (op && input.paused && input.paused !== 'new operator session') out.push(['warn', `Input paused (${input.paused}) — release the deadman, then press it again`]);
     else if (s.operator?.connected && sf.rearm && !sf.estop) out.push(['warn', op ? 'Release and press the deadman to enable (LB · Space · HOLD TO ENABLE)' : 'Waiting for the operator to release and press the deadman']);
     if (sf.recentre && !sf.estop) out.push(['warn', op ? 'Mode changed — centre the sticks to move in the new mode' : 'Mode changed — waiting for the operator to centre the sticks']);
-    if (s.operator?.connected && sf.watchdog && !sf.rearm && !sf.estop && s.operator.source === 'browser' && s.operator.command_seq !== null) out.push(['warn', 'WATCHDOG — operator commands are late (> 0.2 s) and count as zero']);
+    if (s.operator?.connected && sf.watchdog && !sf.rearm && !sf.estop && s.operator.source === 'browser' && s.operator.command_seq !== null) out.push(['warn', `WATCHDOG — operator commands are late (> ${rule('control.watchdog_s')} s) and count as zero`]);
     if (!s.operator?.connected) out.push(['info', 'No operator connected — bases stopped, arms holding']);
     if (s.operator?.source === 'server_gamepad') out.push(['info', 'Driven by the gamepad on the server machine']);
     if (!op && busyHint) out.push(['info', 'Someone else operates: you are observing', 'takeover']);
@@ -329,7 +330,7 @@ setInterval(() => {
   status.showConnection(conn, uiRole, view);
   status.showInput(uiRole === 'operator' ? {
     source: state?.operator?.source ?? 'browser', pad: input.padId, standard: input.padMapping === 'standard',
-    rate: input.rate(), stalls: conn.staleCount ?? 0, speed: settings.speed, precision: input.last.precision, axes: state?.options, sent: input.last,
+    rate: input.rate(), rateWanted: rule('server.command_rate_hz'), stalls: conn.staleCount ?? 0, speed: settings.speed, precision: input.last.precision, axes: state?.options, sent: input.last,
   } : null);
   setText($('latency-pill'), conn.rtt.last === null || conn.status !== 'open' ? 'rtt —' : `rtt ${Math.round(conn.rtt.last)} ms`);
   setText($('observers-pill'), `${state?.clients?.observers ?? 0} watching`);
@@ -352,5 +353,4 @@ window.coopTeleop = {
 };
 
 buildHeader();
-input.start();
 

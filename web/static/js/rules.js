@@ -60,6 +60,9 @@ function complete(g) {
   return out;
 }
 
+/** Whether a hello has come (before, there are no rules to read). */
+export function hasHello() { return current !== null; }
+
 /** A setting of the current hello (see `field`). */
 export function rule(path) { return field(current, path); }
 

@@ -88,7 +88,8 @@ export class StatusPanel {
     else if (ctx.local?.deadmanInput) r.deadman.set(ctx.local.paused ? 'held here · paused' : 'held here', 'warn');
     else r.deadman.set('released', 'muted');
     r.estop.set(sf.estop ? 'LATCHED' : 'clear', sf.estop ? 'danger' : 'ok');
-    r.watchdog.set(sf.watchdog ? (op.connected ? 'TRIPPED · commands late' : 'tripped · no commands') : 'ok',
+    const watchdog = rule('control.watchdog_s');
+    r.watchdog.set(sf.watchdog ? (op.connected ? `TRIPPED · commands late (> ${watchdog} s)` : 'tripped · no commands') : `ok (limit ${watchdog} s)`,
       sf.watchdog ? (op.connected ? 'warn' : 'muted') : 'ok');
     if (!op.connected) r.rearm.set('— (no operator)', 'muted');
     else r.rearm.set(sf.rearm ? 'release and press the deadman' : 'armed', sf.rearm ? 'warn' : 'ok');
@@ -141,14 +142,14 @@ export class StatusPanel {
     }
   }
 
-  /** @param {object|null} info { source, pad, rate, speed, precision, axes, sent, serverPad } */
+  /** @param {object|null} info { source, pad, rate, rateWanted, speed, precision, axes, sent, stalls } */
   showInput(info) {
     this.inputSection.hidden = !info;
     if (!info) return;
     const r = this.rows;
     r.source.set(info.source === 'server_gamepad' ? 'server gamepad' : 'this browser', info.source === 'browser' ? 'ok' : 'warn');
     r.gamepad.set(info.pad ? `${info.pad.slice(0, 34)}${info.pad.length > 34 ? '…' : ''}${info.standard ? '' : ' (non-standard!)'}` : 'none (keys / on-screen)', info.pad ? (info.standard ? 'ok' : 'warn') : 'muted');
-    r.rate.set(`${info.rate} Hz`, info.rate >= 40 ? 'ok' : 'warn');
+    r.rate.set(`${info.rate} / ${info.rateWanted} Hz`, info.rate >= 0.8 * info.rateWanted ? 'ok' : 'warn');
     r.speed.set(`${Math.round(info.speed * 100)} %${info.precision ? ' · precision ×0.25' : ''}`);
     r.axes.set(`translate ${info.axes?.translation_axes ?? '—'} · rotate ${info.axes?.rotation_axes === 'local' ? 'object' : info.axes?.rotation_axes ?? '—'}`);
     r.stalls.set(info.stalls ? `${info.stalls} commands zeroed (page too slow)` : 'none', info.stalls ? 'warn' : 'ok');
