@@ -76,16 +76,29 @@ export class StatusPanel {
    * @param {object} ctx { mySession, local: {deadmanInput, paused} | null }
    */
   update(s, ctx) {
-    const r = this.rows;
-    const sf = s.safety;
-    r.observers.set(String(s.clients?.observers ?? '—'));
     const op = s.operator ?? {};
-    if (!op.connected) r.operator.set('nobody operates', 'muted');
-    else if (op.session === ctx.mySession) r.operator.set('this page', 'ok');
-    else r.operator.set(`session ${op.session}`);
+    this.showClients(s, op, ctx.mySession);
+    this.showSafety(s.safety, op, ctx.local);
+    this.showLimits(s.safety.limits ?? []);
+    this.showFreeze(s.safety.freeze ?? []);
+    this.showTracking(s);
+    this.showObject(s.object);
+  }
 
+  /** Observers, and who operates. */
+  showClients(s, op, mySession) {
+    const r = this.rows;
+    r.observers.set(String(s.clients?.observers ?? '—'));
+    if (!op.connected) r.operator.set('nobody operates', 'muted');
+    else if (op.session === mySession) r.operator.set('this page', 'ok');
+    else r.operator.set(`session ${op.session}`);
+  }
+
+  /** Deadman (the server's and this page's), e-stop, watchdog (with its time), re-arm, step applied. */
+  showSafety(sf, op, local) {
+    const r = this.rows;
     if (sf.deadman) r.deadman.set(sf.rearm ? 'HELD — not armed' : 'HELD · enabled', sf.rearm ? 'warn' : 'ok');
-    else if (ctx.local?.deadmanInput) r.deadman.set(ctx.local.paused ? 'held here · paused' : 'held here', 'warn');
+    else if (local?.deadmanInput) r.deadman.set(local.paused ? 'held here · paused' : 'held here', 'warn');
     else r.deadman.set('released', 'muted');
     r.estop.set(sf.estop ? 'LATCHED' : 'clear', sf.estop ? 'danger' : 'ok');
     const watchdog = rule('control.watchdog_s');
@@ -95,23 +108,30 @@ export class StatusPanel {
     else r.rearm.set(sf.rearm ? 'release and press the deadman' : 'armed', sf.rearm ? 'warn' : 'ok');
     const scale = Number.isFinite(sf.step_scale) ? sf.step_scale : 1;
     r.step.set(`${Math.round(scale * 100)} %`, scale < 0.999 ? 'warn' : 'ok');
+  }
 
-    const limits = sf.limits ?? [];
+  /** The limits acting: part, kind and margin in its unit. */
+  showLimits(limits) {
     const lkey = limits.map((l) => `${l.part}:${l.kind}:${limitMargin(l)}`).join('|');
-    if (this.lkey !== lkey) {
-      this.lkey = lkey;
-      this.limits.replaceChildren(...(limits.length
-        ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
-          el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${limitMargin(l)}`))
-        : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
-    }
-    const freeze = sf.freeze ?? [];
-    const fkey = freeze.map((f) => f.message).join('|');
-    if (this.fkey !== fkey) {
-      this.fkey = fkey;
-      this.freeze.replaceChildren(...freeze.map((f) => el('div', { class: 'st-item', dataset: { level: 'danger' }, text: `frozen: ${f.message}` })));
-    }
+    if (this.lkey === lkey) return;
+    this.lkey = lkey;
+    this.limits.replaceChildren(...(limits.length
+      ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
+        el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${limitMargin(l)}`))
+      : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
+  }
 
+  /** Why cooperative motion is frozen, if it is. */
+  showFreeze(freeze) {
+    const fkey = freeze.map((f) => f.message).join('|');
+    if (this.fkey === fkey) return;
+    this.fkey = fkey;
+    this.freeze.replaceChildren(...freeze.map((f) => el('div', { class: 'st-item', dataset: { level: 'danger' }, text: `frozen: ${f.message}` })));
+  }
+
+  /** The localisation link, and each base's tracking and link. */
+  showTracking(s) {
+    const r = this.rows;
     const loc = s.localisation;
     if (loc) r.localisation.set(`${loc.up ? 'up' : 'DOWN'} · ${loc.detail ?? loc.kind}`, loc.up ? 'ok' : 'danger');
     const bases = s.robots.filter((x) => x.base);
@@ -125,21 +145,24 @@ export class StatusPanel {
           el('b', { text: `${x.id}.base` }), ` ${ok ? 'tracked' : 'UNTRACKED'}${link ? '' : ' · link down'}`);
       }) : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'no mobile bases' })]));
     }
-    if (!sf.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
+    if (!s.safety.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
+  }
 
-    const o = s.object;
+  /** The object, its grasp strain against the strain guard's thresholds, and the thresholds. */
+  showObject(o) {
+    const r = this.rows;
     const warnAt = rule('control.strain.warn_m');
     const freezeAt = rule('control.strain.freeze_m');
     r.guard.set(`warn ${mm(warnAt)} · freeze ${mm(freezeAt)}`, 'muted');
     if (!o) {
       r.object.set('none', 'muted');
       r.strain.set('—', 'muted');
-    } else {
-      r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
-      const strain = o.grasp_strain;
-      const level = !o.held ? 'muted' : strain > freezeAt ? 'danger' : strain > warnAt ? 'warn' : 'ok';
-      r.strain.set(`${num(strain * 1000, 2)} mm (${o.strain_source})`, level);
+      return;
     }
+    r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
+    const strain = o.grasp_strain;
+    const level = !o.held ? 'muted' : strain > freezeAt ? 'danger' : strain > warnAt ? 'warn' : 'ok';
+    r.strain.set(`${num(strain * 1000, 2)} mm (${o.strain_source})`, level);
   }
 
   /** @param {object|null} info { source, pad, rate, rateWanted, speed, precision, axes, sent, stalls } */

@@ -56,6 +56,24 @@ export class View {
     this.container = container;
     this.onPick = onPick;
     this.pickEnabled = false;
+    this.buildRenderer(container);
+    this.buildScene();
+    this.buildCameras();
+    this.floor = new THREE.Group();
+    this.scene.add(this.floor);
+    this.setFloor(10);
+    this.labels = [];
+    this.pickables = [];
+    this.raycaster = new THREE.Raycaster();
+    this.installPicking();
+    this.dirty = true;
+    this.frames = 0;
+    this.followSize(container);
+    this.startRendering();
+  }
+
+  /** The WebGL renderer and its canvas, with the label layer over it. */
+  buildRenderer(container) {
     this.renderer = new THREE.WebGLRenderer({ antialias: true, powerPreference: 'high-performance' });
     this.basePixelRatio = Math.min(window.devicePixelRatio || 1, 2);
     this.renderer.setPixelRatio(this.basePixelRatio);
@@ -65,14 +83,20 @@ export class View {
     this.labelLayer = document.createElement('div');
     this.labelLayer.className = 'labels';
     container.append(this.canvas, this.labelLayer);
+  }
 
+  /** The scene: background fog, sky light and a sun. */
+  buildScene() {
     this.scene = new THREE.Scene();
     this.scene.fog = new THREE.Fog(BG, 18, 45);
     this.scene.add(new THREE.HemisphereLight(0xcfe0ff, 0x1a1f2b, 1.6));
     const sun = new THREE.DirectionalLight(0xffffff, 1.8);
     sun.position.set(3, -4, 8);
     this.scene.add(sun);
+  }
 
+  /** The orbit (perspective) and top-down (orthographic, +x up the screen) cameras and their controls. */
+  buildCameras() {
     this.persp = new THREE.PerspectiveCamera(45, 1, 0.05, 200);
     this.persp.position.set(-3.5, -4, 3);
     this.top = new THREE.OrthographicCamera(-5, 5, 5, -5, 0.1, 200);
@@ -90,16 +114,10 @@ export class View {
     for (const c of [this.orbit, this.topControls]) c.addEventListener('change', () => this.requestRender());
     this.mode = 'orbit';
     this.camera = this.persp;
+  }
 
-    this.floor = new THREE.Group();
-    this.scene.add(this.floor);
-    this.setFloor(10);
-    this.labels = [];
-    this.pickables = [];
-    this.raycaster = new THREE.Raycaster();
-    this.installPicking();
-    this.dirty = true;
-    this.frames = 0;
+  /** Keeps the canvas and both cameras sized to the container. */
+  followSize(container) {
     this.resize = () => {
       const w = Math.max(1, container.clientWidth);
       const h = Math.max(1, container.clientHeight);
@@ -113,8 +131,13 @@ export class View {
     };
     new ResizeObserver(this.resize).observe(container);
     this.resize();
-    // Render on demand, at most ~40 fps, and trade resolution for frame rate when frames are
-    // slow (software rendering): below ~11 fps the pixel ratio drops, above ~22 fps it recovers.
+  }
+
+  /**
+   * Renders on demand, at most ~40 fps, and trades resolution for frame rate when frames are
+   * slow (software rendering): below ~11 fps the pixel ratio drops, above ~22 fps it recovers.
+   */
+  startRendering() {
     this.scale = 1;
     this.fps = 0;
     this.lastRender = 0;
@@ -129,17 +152,19 @@ export class View {
       if (gap > 2000) return;
       this.gapAvg = this.gapAvg ? this.gapAvg * 0.85 + gap * 0.15 : gap;
       this.fps = 1000 / this.gapAvg;
-      if (t - this.lastAdapt > 1000) {
-        const next = this.gapAvg > 90 ? Math.max(0.35, this.scale * 0.8) : this.gapAvg < 45 ? Math.min(1, this.scale * 1.15) : this.scale;
-        if (Math.abs(next - this.scale) > 1e-3) {
-          this.scale = next;
-          this.lastAdapt = t;
-          this.renderer.setPixelRatio(this.basePixelRatio * this.scale);
-          this.resize();
-        }
-      }
+      if (t - this.lastAdapt > 1000) this.adaptResolution(t);
     };
     requestAnimationFrame(frame);
+  }
+
+  /** Lowers the pixel ratio when frames come slowly, raises it again when they come fast. */
+  adaptResolution(t) {
+    const next = this.gapAvg > 90 ? Math.max(0.35, this.scale * 0.8) : this.gapAvg < 45 ? Math.min(1, this.scale * 1.15) : this.scale;
+    if (Math.abs(next - this.scale) <= 1e-3) return;
+    this.scale = next;
+    this.lastAdapt = t;
+    this.renderer.setPixelRatio(this.basePixelRatio * this.scale);
+    this.resize();
   }
 
   /** Floor grid of `size` metres (1 m cells, 0.25 m minor lines) and the world axes. */

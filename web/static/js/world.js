@@ -113,88 +113,111 @@ export class World {
     this.view.requestRender();
   }
 
+  /** A unit's drawing: its base and arm (whichever it has) and its label. */
   buildUnit(cfg) {
     const u = { id: cfg.id, cfg, base: null, arm: null };
-    const pickable = (mesh, part) => { mesh.userData.pick = { unit: cfg.id, part }; this.view.pickables.push(mesh); return mesh; };
-    if (cfg.base) {
-      const [l, w, h] = cfg.base.size;
-      const root = new THREE.Group();
-      const bodyMat = new THREE.MeshStandardMaterial({ color: COLOURS.base, roughness: 0.7, metalness: 0.1, transparent: true, opacity: 0.95 });
-      const geo = new THREE.BoxGeometry(l, w, h);
-      const body = pickable(new THREE.Mesh(geo, bodyMat), 'base');
-      body.position.z = h / 2;
-      const edgeMat = new THREE.LineBasicMaterial({ color: COLOURS.baseEdge });
-      const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geo), edgeMat);
-      edges.position.z = h / 2;
-      const arrow = headingArrow(l, w, 0xe6ebf5);
-      arrow.position.z = h + 0.003;
-      const bumper = new THREE.Mesh(new THREE.BoxGeometry(0.025, w * 0.9, h * 0.5), new THREE.MeshBasicMaterial({ color: 0xe6ebf5 }));
-      bumper.position.set(l / 2 + 0.012, 0, h * 0.55);
-      root.add(body, edges, arrow, bumper);
-      if (cfg.base.kind === 'legged') {
-        // Four short legs under the body outline make a quadruped readable at a glance.
-        const legMat = new THREE.MeshStandardMaterial({ color: 0x59667f });
-        for (const sx of [-1, 1]) for (const sy of [-1, 1]) {
-          const leg = linkMesh(0.02, legMat);
-          setLink(leg, new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, 0), new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, h * 0.5));
-          root.add(leg);
-        }
-      }
-      const ghostMat = new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.06, gapSize: 0.04, transparent: true, opacity: 0.85 });
-      const ghost = new THREE.LineSegments(new THREE.EdgesGeometry(geo), ghostMat);
-      ghost.computeLineDistances();
-      const ghostRoot = new THREE.Group();
-      ghost.position.z = h / 2;
-      const ghostArrow = headingArrow(l, w, COLOURS.ghost);
-      ghostArrow.material.transparent = true;
-      ghostArrow.material.opacity = 0.5;
-      ghostArrow.position.z = h + 0.003;
-      ghostRoot.add(ghost, ghostArrow);
-      ghostRoot.visible = false;
-      const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.05, gapSize: 0.05 }));
-      tether.visible = false;
-      this.root.add(root, ghostRoot, tether);
-      u.base = { root, body, bodyMat, edgeMat, ghostRoot, tether, size: cfg.base.size, matrix: new THREE.Matrix4(), known: false };
-    }
-    if (cfg.arm) {
-      const a = cfg.arm;
-      const mat = new THREE.MeshStandardMaterial({ color: COLOURS.arm, roughness: 0.45, metalness: 0.3 });
-      const g = new THREE.Group();
-      const links = [linkMesh(0.04, mat), linkMesh(0.032, mat), linkMesh(0.026, mat)].map((m) => pickable(m, 'arm'));
-      const joints = [0.055, 0.045].map((r) => pickable(new THREE.Mesh(new THREE.SphereGeometry(r, 16, 12), mat), 'arm'));
-      const mountDisc = pickable(new THREE.Mesh(new THREE.CylinderGeometry(0.07, 0.07, 0.025, 20), mat), 'arm');
-      mountDisc.rotation.x = Math.PI / 2;
-      const ee = pickable(new THREE.Mesh(new THREE.SphereGeometry(0.035, 16, 12), new THREE.MeshStandardMaterial({ color: 0xffffff, emissive: 0x333333 })), 'arm');
-      const eeAxes = axesTriad(0.13, 0.006);
-      const targetMat = new THREE.MeshBasicMaterial({ color: COLOURS.ghost, wireframe: true, transparent: true, opacity: 0.7 });
-      const target = new THREE.Mesh(new THREE.SphereGeometry(0.05, 12, 8), targetMat);
-      const targetAxes = axesTriad(0.1, 0.004, 0.45);
-      const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.02, gapSize: 0.015 }));
-      g.add(...links, ...joints, mountDisc, ee, eeAxes, target, targetAxes, tether);
-      let pedestal = null;
-      if (a.mount.world_from_mount) {
-        pedestal = new THREE.Mesh(new THREE.CylinderGeometry(0.09, 0.12, 1, 20), new THREE.MeshStandardMaterial({ color: 0x2b3447, roughness: 0.8 }));
-        pickable(pedestal, 'arm');
-        g.add(pedestal);
-      }
-      const shell = reachShell(a.reach);
-      this.root.add(g, shell);
-      const local = a.mount.base_from_mount ?? a.mount.world_from_mount;
-      u.arm = {
-        g, mat, links, joints, mountDisc, ee, eeAxes, target, targetMat, targetAxes, tether, pedestal, shell,
-        fixed: Boolean(a.mount.world_from_mount), mountLocal: poseMatrix(local), reach: a.reach,
-        mount: new THREE.Matrix4(), eePos: null,
-      };
-    }
-    u.labelName = el('b', { text: cfg.id });
-    u.labelTags = el('span', { class: 'tags' });
-    u.label = el('div', { class: 'label3d', dataset: { unit: cfg.id } }, u.labelName, u.labelTags);
-    u.anchor = new THREE.Vector3();
-    u.anchorOk = false;
-    this.view.addLabel(u.label, () => (u.anchorOk ? u.anchor : null));
+    if (cfg.base) u.base = this.buildBase(cfg);
+    if (cfg.arm) u.arm = this.buildArm(cfg);
+    this.buildLabel(u);
     return u;
   }
 
+  /** Registers `mesh` for click picking as `part` of `unit`. */
+  pickable(mesh, unit, part) {
+    mesh.userData.pick = { unit, part };
+    this.view.pickables.push(mesh);
+    return mesh;
+  }
+
+  /** A base: a box sized from the config with a heading arrow and bumper (legs if legged), and its formation ghost. */
+  buildBase(cfg) {
+    const [l, w, h] = cfg.base.size;
+    const root = new THREE.Group();
+    const bodyMat = new THREE.MeshStandardMaterial({ color: COLOURS.base, roughness: 0.7, metalness: 0.1, transparent: true, opacity: 0.95 });
+    const geo = new THREE.BoxGeometry(l, w, h);
+    const body = this.pickable(new THREE.Mesh(geo, bodyMat), cfg.id, 'base');
+    body.position.z = h / 2;
+    const edgeMat = new THREE.LineBasicMaterial({ color: COLOURS.baseEdge });
+    const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geo), edgeMat);
+    edges.position.z = h / 2;
+    const arrow = headingArrow(l, w, 0xe6ebf5);
+    arrow.position.z = h + 0.003;
+    const bumper = new THREE.Mesh(new THREE.BoxGeometry(0.025, w * 0.9, h * 0.5), new THREE.MeshBasicMaterial({ color: 0xe6ebf5 }));
+    bumper.position.set(l / 2 + 0.012, 0, h * 0.55);
+    root.add(body, edges, arrow, bumper);
+    if (cfg.base.kind === 'legged') {
+      // Four short legs under the body outline make a quadruped readable at a glance.
+      const legMat = new THREE.MeshStandardMaterial({ color: 0x59667f });
+      for (const sx of [-1, 1]) for (const sy of [-1, 1]) {
+        const leg = linkMesh(0.02, legMat);
+        setLink(leg, new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, 0), new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, h * 0.5));
+        root.add(leg);
+      }
+    }
+    const { ghostRoot, tether } = this.buildFormationGhost(geo, l, w, h);
+    this.root.add(root, ghostRoot, tether);
+    return { root, body, bodyMat, edgeMat, ghostRoot, tether, size: cfg.base.size, matrix: new THREE.Matrix4(), known: false };
+  }
+
+  /** A follower's formation target: the base's outline dashed, a faint arrow, and a tether to it. */
+  buildFormationGhost(geo, l, w, h) {
+    const ghostMat = new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.06, gapSize: 0.04, transparent: true, opacity: 0.85 });
+    const ghost = new THREE.LineSegments(new THREE.EdgesGeometry(geo), ghostMat);
+    ghost.computeLineDistances();
+    const ghostRoot = new THREE.Group();
+    ghost.position.z = h / 2;
+    const ghostArrow = headingArrow(l, w, COLOURS.ghost);
+    ghostArrow.material.transparent = true;
+    ghostArrow.material.opacity = 0.5;
+    ghostArrow.position.z = h + 0.003;
+    ghostRoot.add(ghost, ghostArrow);
+    ghostRoot.visible = false;
+    const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.05, gapSize: 0.05 }));
+    tether.visible = false;
+    return { ghostRoot, tether };
+  }
+
+  /** An arm: links, joints, mount disc (and pedestal when fixed), the EE with axes, its target ghost, and its reach shell. */
+  buildArm(cfg) {
+    const a = cfg.arm;
+    const pick = (m) => this.pickable(m, cfg.id, 'arm');
+    const mat = new THREE.MeshStandardMaterial({ color: COLOURS.arm, roughness: 0.45, metalness: 0.3 });
+    const g = new THREE.Group();
+    const links = [linkMesh(0.04, mat), linkMesh(0.032, mat), linkMesh(0.026, mat)].map(pick);
+    const joints = [0.055, 0.045].map((r) => pick(new THREE.Mesh(new THREE.SphereGeometry(r, 16, 12), mat)));
+    const mountDisc = pick(new THREE.Mesh(new THREE.CylinderGeometry(0.07, 0.07, 0.025, 20), mat));
+    mountDisc.rotation.x = Math.PI / 2;
+    const ee = pick(new THREE.Mesh(new THREE.SphereGeometry(0.035, 16, 12), new THREE.MeshStandardMaterial({ color: 0xffffff, emissive: 0x333333 })));
+    const eeAxes = axesTriad(0.13, 0.006);
+    const targetMat = new THREE.MeshBasicMaterial({ color: COLOURS.ghost, wireframe: true, transparent: true, opacity: 0.7 });
+    const target = new THREE.Mesh(new THREE.SphereGeometry(0.05, 12, 8), targetMat);
+    const targetAxes = axesTriad(0.1, 0.004, 0.45);
+    const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.02, gapSize: 0.015 }));
+    g.add(...links, ...joints, mountDisc, ee, eeAxes, target, targetAxes, tether);
+    let pedestal = null;
+    if (a.mount.world_from_mount) {
+      pedestal = pick(new THREE.Mesh(new THREE.CylinderGeometry(0.09, 0.12, 1, 20), new THREE.MeshStandardMaterial({ color: 0x2b3447, roughness: 0.8 })));
+      g.add(pedestal);
+    }
+    const shell = reachShell(a.reach);
+    this.root.add(g, shell);
+    const local = a.mount.base_from_mount ?? a.mount.world_from_mount;
+    return {
+      g, mat, links, joints, mountDisc, ee, eeAxes, target, targetMat, targetAxes, tether, pedestal, shell,
+      fixed: Boolean(a.mount.world_from_mount), mountLocal: poseMatrix(local), reach: a.reach,
+      mount: new THREE.Matrix4(), eePos: null,
+    };
+  }
+
+  /** The unit's HTML label (name and tags), anchored above it. */
+  buildLabel(u) {
+    u.labelName = el('b', { text: u.id });
+    u.labelTags = el('span', { class: 'tags' });
+    u.label = el('div', { class: 'label3d', dataset: { unit: u.id } }, u.labelName, u.labelTags);
+    u.anchor = new THREE.Vector3();
+    u.anchorOk = false;
+    this.view.addLabel(u.label, () => (u.anchorOk ? u.anchor : null));
+  }
   buildObject() {
     const g = new THREE.Group();
     const mat = new THREE.MeshStandardMaterial({ color: COLOURS.object, transparent: true, opacity: 0.32, roughness: 0.3, depthWrite: false });
@@ -233,165 +256,224 @@ export class World {
   update(s, ui) {
     if (!this.system) return;
     const mode = s.mode;
-    const targets = new Set(mode.targets);
-    const grasp = new Set(mode.grasp ?? []);
-    const pending = new Set(ui.pending ?? []);
     const traits = traitsOf(mode.group);
-    const cooperative = traits.cooperative;
     const limiting = new Map();
     for (const l of s.safety.limits ?? []) if (!limiting.has(l.part)) limiting.set(l.part, l);
-    const robots = new Map(s.robots.map((r) => [r.id, r]));
-    const involvedArms = this.involvedArms(mode, traits, grasp);
-    const box = new THREE.Box3();
+    const grasp = new Set(mode.grasp ?? []);
+    const ctx = {
+      mode, traits, limiting, ui,
+      targets: new Set(mode.targets),
+      grasp,
+      picked: ui.pending ?? [],
+      robots: new Map(s.robots.map((r) => [r.id, r])),
+      involvedArms: this.involvedArms(mode, traits, grasp),
+      box: new THREE.Box3(),
+    };
     for (const u of this.units.values()) {
-      const r = robots.get(u.id);
+      const r = ctx.robots.get(u.id);
       const tags = [];
-      let baseMatrix = null;
       u.anchorOk = false;
-      if (u.base) {
-        const b = r?.base;
-        const partId = u.cfg.base.id;
-        const isTarget = targets.has(partId);
-        const pendingIdx = ui.pending?.indexOf(partId) ?? -1;
-        const known = Boolean(b?.pose);
-        u.base.root.visible = known;
-        if (known) {
-          applyPose(u.base.root, b.pose);
-          u.base.root.updateMatrixWorld();
-          baseMatrix = u.base.root.matrixWorld;
-          const [l, w, h] = u.base.size;
-          for (const [sx, sy] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
-            box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, h).applyMatrix4(baseMatrix));
-          }
-          u.anchor.set(b.pose.p[0], b.pose.p[1], b.pose.p[2] + u.base.size[2] + 0.28);
-          u.anchorOk = true;
-        }
-        const untracked = b && !b.tracked;
-        const down = b && b.link && !b.link.up;
-        const limited = limiting.get(partId);
-        let colour = COLOURS.base;
-        let edge = COLOURS.baseEdge;
-        if (isTarget) { colour = 0x0e5563; edge = COLOURS.target; }
-        if (pendingIdx >= 0) { colour = 0x3b2a5c; edge = COLOURS.pending; }
-        if (down) { colour = COLOURS.down; edge = COLOURS.limit; }
-        if (untracked) edge = COLOURS.limit;
-        if (limited) edge = COLOURS.limit;
-        u.base.bodyMat.color.setHex(colour);
-        u.base.bodyMat.opacity = untracked ? 0.35 : 0.95;
-        u.base.edgeMat.color.setHex(edge);
-        if (isTarget) {
-          if (traits.leader) tags.push([mode.leader === partId ? 'LEADER' : 'FOLLOWER', 'target']);
-          else tags.push(['BASE', 'target']);
-        }
-        if (pendingIdx >= 0) tags.push([traits.leader && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
-        if (untracked) tags.push(['UNTRACKED', 'danger']);
-        if (down) tags.push(['BASE LINK DOWN', 'danger']);
-        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')}`, 'danger']);
-        const ft = b?.formation_target;
-        u.base.ghostRoot.visible = Boolean(ft);
-        u.base.tether.visible = Boolean(ft && known);
-        if (ft) {
-          applyPose(u.base.ghostRoot, ft);
-          if (known) {
-            setSegment(u.base.tether, new THREE.Vector3(...b.pose.p), new THREE.Vector3(...ft.p));
-          }
-        }
-      }
-      if (u.arm) {
-        const a = r?.arm;
-        const partId = u.cfg.arm.id;
-        const isTarget = targets.has(partId);
-        const pendingIdx = ui.pending?.indexOf(partId) ?? -1;
-        const A = u.arm;
-        let mountOk = true;
-        if (A.fixed) A.mount.copy(A.mountLocal);
-        else if (baseMatrix) A.mount.multiplyMatrices(baseMatrix, A.mountLocal);
-        else mountOk = false;
-        const mountPos = new THREE.Vector3().setFromMatrixPosition(A.mount);
-        const shoulder = new THREE.Vector3(...A.reach.shoulder).applyMatrix4(A.mount);
-        const eeOk = Boolean(a?.ee);
-        const eePos = eeOk ? new THREE.Vector3(...a.ee.p) : null;
-        A.g.visible = mountOk || eeOk;
-        for (const m of [...A.links, ...A.joints, A.mountDisc]) m.visible = mountOk;
-        if (A.pedestal) {
-          setLink(A.pedestal, new THREE.Vector3(mountPos.x, mountPos.y, 0), mountPos);
-          A.pedestal.scale.x = A.pedestal.scale.z = 1;
-        }
-        if (mountOk) {
-          A.mountDisc.position.copy(mountPos);
-          A.mountDisc.quaternion.setFromRotationMatrix(A.mount).multiply(new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(1, 0, 0), Math.PI / 2));
-          setLink(A.links[0], mountPos, shoulder);
-          A.joints[0].position.copy(shoulder);
-          const end = eePos ?? shoulder.clone().add(new THREE.Vector3(0, 0, 0.2));
-          const elbow = this.elbow(shoulder, end, A.reach.max_radius / 2, A.mount);
-          A.joints[1].position.copy(elbow);
-          setLink(A.links[1], shoulder, elbow);
-          setLink(A.links[2], elbow, end);
-          box.expandByPoint(mountPos);
-          if (A.fixed || !u.anchorOk) {
-            u.anchor.copy(mountPos).add(new THREE.Vector3(0, 0, 0.35));
-            u.anchorOk = true;
-          }
-        }
-        A.ee.visible = eeOk;
-        A.eeAxes.visible = eeOk;
-        if (eeOk) {
-          applyPose(A.ee, a.ee);
-          applyPose(A.eeAxes, a.ee);
-          box.expandByPoint(eePos);
-        }
-        const tOk = Boolean(a?.target);
-        A.target.visible = tOk;
-        A.targetAxes.visible = tOk;
-        A.tether.visible = tOk && eeOk;
-        if (tOk) {
-          applyPose(A.target, a.target);
-          applyPose(A.targetAxes, a.target);
-          if (eeOk) {
-            setSegment(A.tether, eePos, new THREE.Vector3(...a.target.p));
-          }
-        }
-        const down = a && a.link && !a.link.up;
-        const limited = limiting.get(partId);
-        let colour = COLOURS.arm;
-        if (cooperative && grasp.has(partId)) colour = 0xd9b45a;
-        if (isTarget) colour = COLOURS.target;
-        if (pendingIdx >= 0) colour = COLOURS.pending;
-        if (limited) colour = COLOURS.limit;
-        if (down) colour = COLOURS.down;
-        A.mat.color.setHex(colour);
-        A.mat.emissive.setHex(isTarget || pendingIdx >= 0 ? 0x0a3440 : 0x000000);
-        A.targetMat.color.setHex(isTarget ? COLOURS.target : COLOURS.ghost);
-        if (isTarget) tags.push(['ARM', 'target']);
-        else if (cooperative && grasp.has(partId)) tags.push(['GRASP', 'grasp']);
-        if (pendingIdx >= 0) tags.push([`PICK ${pendingIdx + 1}`, 'pending']);
-        if (down) tags.push(['ARM LINK DOWN', 'danger']);
-        if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${limitMargin(limited)}`, 'danger']);
-        const reachLimited = limited?.kind === 'reach';
-        const showShell = mountOk && ((ui.showReach && involvedArms.has(partId)) || reachLimited);
-        A.shell.visible = showShell;
-        if (showShell) {
-          A.shell.position.setFromMatrixPosition(A.mount);
-          A.shell.quaternion.setFromRotationMatrix(A.mount);
-          const c = reachLimited ? COLOURS.limit : COLOURS.target;
-          for (const m of A.shell.userData.materials) m.color.setHex(c);
-        }
-        A.eePos = eePos;
-      }
-      this.showTags(u, tags, targets, pending, ui.showLabels);
+      const baseMatrix = u.base ? this.updateBase(u, r?.base, ctx, tags) : null;
+      if (u.arm) this.updateArm(u, r?.arm, baseMatrix, ctx, tags);
+      this.showTags(u, tags, ui.showLabels);
     }
-    this.updateObject(s.object, robots, ui.showLabels);
-    if (!this.fitted && !box.isEmpty()) {
-      this.fitted = true;
-      this.bounds = box.clone();
-      const extent = Math.max(Math.abs(box.min.x), Math.abs(box.max.x), Math.abs(box.min.y), Math.abs(box.max.y));
-      this.view.setFloor(Math.max(8, 2 * Math.ceil(extent + 2)));
-      this.view.fit(box);
-    }
-    this.lastBox = box;
+    this.updateObject(s.object, ctx.robots, ui.showLabels);
+    this.fitOnce(ctx.box);
+    this.lastBox = ctx.box;
     this.view.requestRender();
   }
 
+  /** How the mode sees part `id`: targeted, picked (its place in the pending set, or −1), limited. */
+  role(id, ctx) {
+    return { isTarget: ctx.targets.has(id), pendingIdx: ctx.picked.indexOf(id), limited: ctx.limiting.get(id) };
+  }
+
+  /** A base: placed, coloured and tagged by its role, with its formation ghost; returns its world matrix (null: no pose yet). */
+  updateBase(u, b, ctx, tags) {
+    const role = this.role(u.cfg.base.id, ctx);
+    const baseMatrix = this.placeBase(u, b, ctx.box);
+    const untracked = b && !b.tracked;
+    const down = b && b.link && !b.link.up;
+    this.paintBase(u.base, role, untracked, down);
+    tags.push(...this.baseTags(u.cfg.base.id, role, ctx, untracked, down));
+    this.showFormationTarget(u.base, b, Boolean(baseMatrix));
+    return baseMatrix;
+  }
+
+  /** Moves the base to its pose, grows the view's bounds and anchors the label above it. */
+  placeBase(u, b, box) {
+    const known = Boolean(b?.pose);
+    u.base.root.visible = known;
+    if (!known) return null;
+    applyPose(u.base.root, b.pose);
+    u.base.root.updateMatrixWorld();
+    const baseMatrix = u.base.root.matrixWorld;
+    const [l, w, h] = u.base.size;
+    for (const [sx, sy] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
+      box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, h).applyMatrix4(baseMatrix));
+    }
+    u.anchor.set(b.pose.p[0], b.pose.p[1], b.pose.p[2] + u.base.size[2] + 0.28);
+    u.anchorOk = true;
+    return baseMatrix;
+  }
+
+  /** Body and edge colours: targeted cyan, picked violet, link down or untracked or limited red. */
+  paintBase(B, { isTarget, pendingIdx, limited }, untracked, down) {
+    let colour = COLOURS.base;
+    let edge = COLOURS.baseEdge;
+    if (isTarget) { colour = 0x0e5563; edge = COLOURS.target; }
+    if (pendingIdx >= 0) { colour = 0x3b2a5c; edge = COLOURS.pending; }
+    if (down) { colour = COLOURS.down; edge = COLOURS.limit; }
+    if (untracked) edge = COLOURS.limit;
+    if (limited) edge = COLOURS.limit;
+    B.bodyMat.color.setHex(colour);
+    B.bodyMat.opacity = untracked ? 0.35 : 0.95;
+    B.edgeMat.color.setHex(edge);
+  }
+
+  /** A base's tags: BASE, or LEADER / FOLLOWER where the group has a leader; its pick; its troubles. */
+  baseTags(partId, { isTarget, pendingIdx, limited }, ctx, untracked, down) {
+    const { mode, traits } = ctx;
+    const tags = [];
+    if (isTarget) {
+      if (traits.leader) tags.push([mode.leader === partId ? 'LEADER' : 'FOLLOWER', 'target']);
+      else tags.push(['BASE', 'target']);
+    }
+    if (pendingIdx >= 0) tags.push([traits.leader && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
+    if (untracked) tags.push(['UNTRACKED', 'danger']);
+    if (down) tags.push(['BASE LINK DOWN', 'danger']);
+    if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')}`, 'danger']);
+    return tags;
+  }
+
+  /** A follower's formation pose as a ghost box, tethered to the base when its pose is known. */
+  showFormationTarget(B, b, known) {
+    const ft = b?.formation_target;
+    B.ghostRoot.visible = Boolean(ft);
+    B.tether.visible = Boolean(ft && known);
+    if (!ft) return;
+    applyPose(B.ghostRoot, ft);
+    if (known) setSegment(B.tether, new THREE.Vector3(...b.pose.p), new THREE.Vector3(...ft.p));
+  }
+
+  /** An arm: links from its mount, its EE and target, coloured and tagged by its role, and its reach shell. */
+  updateArm(u, a, baseMatrix, ctx, tags) {
+    const A = u.arm;
+    const partId = u.cfg.arm.id;
+    const role = this.role(partId, ctx);
+    const mountOk = this.placeMount(A, baseMatrix);
+    const eePos = a?.ee ? new THREE.Vector3(...a.ee.p) : null;
+    A.g.visible = mountOk || Boolean(eePos);
+    if (mountOk) this.drawLinks(u, eePos, ctx.box);
+    this.showEeAndTarget(A, a, eePos, ctx.box);
+    const down = a && a.link && !a.link.up;
+    const grasping = ctx.traits.cooperative && ctx.grasp.has(partId);
+    this.paintArm(A, role, grasping, down);
+    tags.push(...this.armTags(role, grasping, down));
+    const reachLimited = role.limited?.kind === 'reach';
+    this.showShell(A, mountOk && ((ctx.ui.showReach && ctx.involvedArms.has(partId)) || reachLimited), reachLimited);
+    A.eePos = eePos;
+  }
+
+  /** The arm's mount frame: fixed in the world, or on its base (false: the base has no pose yet). */
+  placeMount(A, baseMatrix) {
+    let mountOk = true;
+    if (A.fixed) A.mount.copy(A.mountLocal);
+    else if (baseMatrix) A.mount.multiplyMatrices(baseMatrix, A.mountLocal);
+    else mountOk = false;
+    for (const m of [...A.links, ...A.joints, A.mountDisc]) m.visible = mountOk;
+    if (A.pedestal) {
+      const mountPos = new THREE.Vector3().setFromMatrixPosition(A.mount);
+      setLink(A.pedestal, new THREE.Vector3(mountPos.x, mountPos.y, 0), mountPos);
+      A.pedestal.scale.x = A.pedestal.scale.z = 1;
+    }
+    return mountOk;
+  }
+
+  /** Mount disc and links mount → shoulder → elbow → EE; anchors the label of a fixed arm (or of a unit whose base has no pose). */
+  drawLinks(u, eePos, box) {
+    const A = u.arm;
+    const mountPos = new THREE.Vector3().setFromMatrixPosition(A.mount);
+    const shoulder = new THREE.Vector3(...A.reach.shoulder).applyMatrix4(A.mount);
+    A.mountDisc.position.copy(mountPos);
+    A.mountDisc.quaternion.setFromRotationMatrix(A.mount).multiply(new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(1, 0, 0), Math.PI / 2));
+    setLink(A.links[0], mountPos, shoulder);
+    A.joints[0].position.copy(shoulder);
+    const end = eePos ?? shoulder.clone().add(new THREE.Vector3(0, 0, 0.2));
+    const elbow = this.elbow(shoulder, end, A.reach.max_radius / 2, A.mount);
+    A.joints[1].position.copy(elbow);
+    setLink(A.links[1], shoulder, elbow);
+    setLink(A.links[2], elbow, end);
+    box.expandByPoint(mountPos);
+    if (A.fixed || !u.anchorOk) {
+      u.anchor.copy(mountPos).add(new THREE.Vector3(0, 0, 0.35));
+      u.anchorOk = true;
+    }
+  }
+
+  /** The measured EE with its axes, and its target as a ghost tethered to it. */
+  showEeAndTarget(A, a, eePos, box) {
+    const eeOk = Boolean(eePos);
+    A.ee.visible = eeOk;
+    A.eeAxes.visible = eeOk;
+    if (eeOk) {
+      applyPose(A.ee, a.ee);
+      applyPose(A.eeAxes, a.ee);
+      box.expandByPoint(eePos);
+    }
+    const tOk = Boolean(a?.target);
+    A.target.visible = tOk;
+    A.targetAxes.visible = tOk;
+    A.tether.visible = tOk && eeOk;
+    if (!tOk) return;
+    applyPose(A.target, a.target);
+    applyPose(A.targetAxes, a.target);
+    if (eeOk) setSegment(A.tether, eePos, new THREE.Vector3(...a.target.p));
+  }
+
+  /** Arm colour: grasping gold, targeted cyan, picked violet, limited red, link down dark red. */
+  paintArm(A, { isTarget, pendingIdx, limited }, grasping, down) {
+    let colour = COLOURS.arm;
+    if (grasping) colour = 0xd9b45a;
+    if (isTarget) colour = COLOURS.target;
+    if (pendingIdx >= 0) colour = COLOURS.pending;
+    if (limited) colour = COLOURS.limit;
+    if (down) colour = COLOURS.down;
+    A.mat.color.setHex(colour);
+    A.mat.emissive.setHex(isTarget || pendingIdx >= 0 ? 0x0a3440 : 0x000000);
+    A.targetMat.color.setHex(isTarget ? COLOURS.target : COLOURS.ghost);
+  }
+
+  /** An arm's tags: ARM or GRASP, its pick, its troubles (a limit with its margin). */
+  armTags({ isTarget, pendingIdx, limited }, grasping, down) {
+    const tags = [];
+    if (isTarget) tags.push(['ARM', 'target']);
+    else if (grasping) tags.push(['GRASP', 'grasp']);
+    if (pendingIdx >= 0) tags.push([`PICK ${pendingIdx + 1}`, 'pending']);
+    if (down) tags.push(['ARM LINK DOWN', 'danger']);
+    if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${limitMargin(limited)}`, 'danger']);
+    return tags;
+  }
+
+  /** The reach shell at the mount, red when reach is the limit acting, else cyan. */
+  showShell(A, show, reachLimited) {
+    A.shell.visible = show;
+    if (!show) return;
+    A.shell.position.setFromMatrixPosition(A.mount);
+    A.shell.quaternion.setFromRotationMatrix(A.mount);
+    const c = reachLimited ? COLOURS.limit : COLOURS.target;
+    for (const m of A.shell.userData.materials) m.color.setHex(c);
+  }
+
+  /** Fits the camera and sizes the floor to the first non-empty bounds. */
+  fitOnce(box) {
+    if (this.fitted || box.isEmpty()) return;
+    this.fitted = true;
+    this.bounds = box.clone();
+    const extent = Math.max(Math.abs(box.min.x), Math.abs(box.max.x), Math.abs(box.min.y), Math.abs(box.max.y));
+    this.view.setFloor(Math.max(8, 2 * Math.ceil(extent + 2)));
+    this.view.fit(box);
+  }
   /**
    * Arms whose reach matters in this mode (reach shells "on request"): the targeted part's arm
    * (a targeted base carries its unit's arm), the targeted arms, or else the grasping arms.
@@ -428,7 +510,8 @@ export class World {
     return mid.addScaledVector(perp, h);
   }
 
-  showTags(u, tags, targets, pending, showLabels) {
+  /** The label's tags, its highlight, and whether it shows at all. */
+  showTags(u, tags, showLabels) {
     const key = tags.map((t) => t.join(':')).join('|');
     if (u.tagKey !== key) {
       u.tagKey = key;
