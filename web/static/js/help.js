@@ -10,10 +10,20 @@ import { allGroups, hasHello, rule } from './rules.js';
 import { whatMoves } from './mode.js';
 import { pickText } from './units.js';
 
+/** "Group 1: … Groups 2/3: …": what a click picks, groups that pick alike together. */
+function pickNote(groups) {
+  const alike = new Map();
+  for (const t of groups) {
+    const text = pickText(t);
+    alike.set(text, [...(alike.get(text) ?? []), t.group]);
+  }
+  return [...alike].map(([text, gs]) => `Group${gs.length > 1 ? 's' : ''} ${gs.join('/')}: ${text}.`).join(' ');
+}
+
 function table(rows, head) {
   return el('table', { class: 'help-table' },
     el('thead', {}, el('tr', {}, ...head.map((h) => el('th', { text: h })))),
-    el('tbody', {}, ...rows.map((cells) => el('tr', {}, ...cells.map((text) => el('td', { text }))))));
+    el('tbody', {}, ...rows.map(([a, b]) => el('tr', {}, el('td', { text: a }), el('td', { text: b })))));
 }
 
 export class Help {
@@ -46,8 +56,8 @@ export class Help {
         el('section', {},
           el('h3', { text: 'On screen (mouse, pen or touch)' }), table(ONSCREEN, ['control', 'action']),
           el('h3', { text: 'Mode groups (paper, Table 1)' }),
-          table(allGroups().map((t) => [String(t.group), whatMoves(t), pickText(t)]), ['group', 'what moves', 'a click picks']),
-          el('p', { class: 'help-note', text: 'Direct selection: click a unit in the view or the unit list; the table says what a click picks in each group. Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.' }))),
+          table(allGroups().map((t) => [String(t.group), whatMoves(t)]), ['group', 'what moves']),
+          el('p', { class: 'help-note', text: `Direct selection: click a unit in the view or the unit list. ${pickNote(allGroups())} Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.` }))),
     ));
   }
 

@@ -24,7 +24,7 @@ export function whatMoves(t) {
   if (t.stick === 'object_twist') return `${t.min_targets} or more arms move the object together`;
   const who = t.targets === 'bases' ? 'several bases move in formation' : 'one base moves';
   if (t.object === 'carried') return `${who}, carrying the object`;
-  if (t.object === 'fixed') return `${who}, the object stays fixed in the world`;
+  if (t.object === 'fixed') return `${who}, the object stays fixed`;
   return who;
 }
 

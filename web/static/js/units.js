@@ -10,11 +10,11 @@ import { takesSet, traitsOf } from './rules.js';
 /** The part kind ('arm' | 'base') a group of `targets` "base", "arms" or "bases" takes. */
 function partKind(t) { return t.targets === 'arms' ? 'arm' : 'base'; }
 
-/** What a click on a unit picks in a group (the help's table). */
+/** What a click on a unit picks in a group (for the help). */
 export function pickText(t) {
   if (t.targets === 'part') return 'the clicked arm or base';
   if (!takesSet(t)) return 'its base';
-  return `a set of ${t.targets}${t.leader ? ' (the first picked leads)' : ''}, then Apply`;
+  return `click to build a set of ${t.targets}${t.leader ? ' (the first picked leads)' : ''}, then Apply`;
 }
 
 export class Selection extends EventTarget {
