@@ -1,6 +1,8 @@
 //! The web console in a real browser: starts the real `coop-teleop` binary on a free port and
-//! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir>` (headless Chromium through
-//! playwright-core), which loads the operator and observer pages and checks them end to end.
+//! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir> <tuned-url> <tuned-json>`
+//! (headless Chromium through playwright-core), which loads the operator and observer pages and
+//! checks them end to end. A second console runs the paper's simulation with the rules the UI
+//! takes from `hello` changed from their defaults ([`TUNED`]): the page must follow them.
 //! Needs Node.js 20+ with npm (the preflight runs `npm ci` in `web/` when playwright-core is
 //! missing or older than `web/package-lock.json`) and Chromium (`CHROMIUM` or
 //! `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
@@ -15,6 +17,16 @@ use std::time::{Duration, Instant};
 
 /// The whole browser run; browser.mjs itself takes well under a minute.
 const NODE_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// The second console's changes to `config/sim-paper.toml` (table, key, value): a watchdog, a
+/// command rate (well above the 100 Hz the page once capped it at) and strain thresholds that
+/// are not the defaults (0.2 s, 50 Hz, 6 and 15 mm), so a UI that copies those fails.
+const TUNED: [(&str, &str, &str); 4] = [
+    ("control", "watchdog_s", "0.15"),
+    ("server", "command_rate_hz", "150"),
+    ("control.strain", "warn_m", "0.000001"),
+    ("control.strain", "freeze_m", "0.03"),
+];
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -79,6 +91,55 @@ fn npm_ci_if_stale(web: &Path) {
     }
 }
 
+/// `config/sim-paper.toml` with [`TUNED`] applied (a key replaced in its table, or added to it,
+/// or the table added), written to `path` and accepted by `check-config`.
+fn write_tuned_config(path: &Path) {
+    let shipped = std::fs::read_to_string(root().join("config/sim-paper.toml"))
+        .expect("read config/sim-paper.toml");
+    let mut lines: Vec<String> = shipped.lines().map(str::to_string).collect();
+    for (table, key, value) in TUNED {
+        let header = format!("[{table}]");
+        let setting = format!("{key} = {value}");
+        let Some(at) = lines.iter().position(|l| l.trim() == header) else {
+            lines.extend([String::new(), header, setting]);
+            continue;
+        };
+        let end = (at + 1..lines.len())
+            .find(|&i| lines[i].trim_start().starts_with('['))
+            .unwrap_or(lines.len());
+        let is_key = |l: &String| l.split('=').next().is_some_and(|k| k.trim() == key);
+        match (at + 1..end).find(|&i| is_key(&lines[i])) {
+            Some(i) => lines[i] = setting,
+            None => lines.insert(at + 1, setting),
+        }
+    }
+    std::fs::write(path, lines.join("\n") + "\n").expect("write the tuned config");
+    let check = Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        .arg("check-config")
+        .arg(path)
+        .output()
+        .expect("run coop-teleop check-config");
+    assert!(
+        check.status.success(),
+        "check-config refuses the tuned config {}:\n{}{}",
+        path.display(),
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
+    );
+}
+
+/// [`TUNED`] as the JSON object browser.mjs checks against, `{"watchdog_s": 0.15, …}`.
+fn tuned_json() -> String {
+    let fields: serde_json::Map<String, serde_json::Value> = TUNED
+        .iter()
+        .map(|(_, key, value)| {
+            let v: f64 = value.parse().expect("TUNED values are numbers");
+            (key.to_string(), serde_json::json!(v))
+        })
+        .collect();
+    serde_json::Value::Object(fields).to_string()
+}
+
 #[test]
 fn web_console_in_headless_chromium() {
     let root = root();
@@ -88,6 +149,9 @@ fn web_console_in_headless_chromium() {
     // read from its `listening on` line), killed on drop — also when this test fails.
     let server = common::Server::start_with(&["serve"]);
     let base = server.url("");
+    let tuned_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-tuned.toml");
+    write_tuned_config(&tuned_config);
+    let tuned = common::Server::start(tuned_config.to_str().expect("a UTF-8 temp path"));
     let token = common::TOKEN;
     let artifacts = root.join("tests/artifacts");
     std::fs::create_dir_all(&artifacts).expect("create tests/artifacts");
@@ -96,6 +160,7 @@ fn web_console_in_headless_chromium() {
         .arg(root.join("web/tests/browser.mjs"))
         .args([base.as_str(), token])
         .arg(&artifacts)
+        .args([tuned.url(""), tuned_json()])
         .current_dir(root.join("web"))
         .env("CHROMIUM", &chromium)
         .stdout(Stdio::piped())
@@ -129,6 +194,7 @@ fn web_console_in_headless_chromium() {
     let stdout = out_reader.join().unwrap_or_default();
     let stderr = err_reader.join().unwrap_or_default();
     drop(server);
+    drop(tuned);
     match status {
         Some(s) if s.success() => {
             print!("{stdout}");

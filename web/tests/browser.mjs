@@ -1,6 +1,10 @@
 // browser.mjs — end-to-end checks of the web console in headless Chromium (playwright-core),
-// against a running server: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir>
-// Run by `cargo test --test browser` (tests/browser.rs), which starts the real server binary.
+// against running servers:
+//   node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json>
+// Run by `cargo test --test browser` (tests/browser.rs), which starts the real server binary
+// twice: on its default config, and (<tuned-url>, same token) on one whose watchdog, command rate
+// and strain thresholds differ from the defaults (<tuned-json>: {watchdog_s, command_rate_hz,
+// warn_m, freeze_m}), where the page must follow its hello rather than the defaults.
 // The gamepad is emulated by an init script (headless Chromium has none); the on-screen stick is
 // dragged with the mouse and with two touch points; state is read from the page's own stream
 // and from raw WebSockets. Exits non-zero with a message naming the failed check.
@@ -10,11 +14,12 @@ import { existsSync, mkdirSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
 
-const [base, token, artifacts = 'tests/artifacts'] = process.argv.slice(2);
-if (!base || !token) {
-  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir>');
+const [base, token, artifacts, tunedBase, tunedJson] = process.argv.slice(2);
+if (!base || !token || !artifacts || !tunedBase || !tunedJson) {
+  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json>');
   process.exit(2);
 }
+const tuned = JSON.parse(tunedJson);
 const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
 if (!existsSync(executablePath)) {
   console.error(`Chromium not found at ${executablePath}: install it (apt-get install -y chromium) or set CHROMIUM`);
@@ -122,11 +127,118 @@ async function tap(page, i, ms = 120) {
   await sleep(60);
 }
 const robot = (s, id) => s.robots.find((r) => r.id === id);
+/**
+ * Commands per second reaching the server over about `ms`: the latest command's sequence number
+ * against the controller's time, both from one state (so a page slow to take states does not
+ * skew it).
+ */
+async function commandRate(page, ms = 2000) {
+  const sample = () => page.evaluate(() => { const s = window.coopTeleop.state; return [s.time, s.operator.command_seq]; });
+  const c0 = await sample();
+  await sleep(ms);
+  const c1 = await sample();
+  return (c1[1] - c0[1]) / (c1[0] - c0[0]);
+}
+/** Opens the operator page of the server at `url` in `ctx` and waits until it operates. */
+async function operate(ctx, url, name) {
+  const page = await ctx.newPage();
+  watchConsole(page, name);
+  await page.goto(`${url}/?token=${encodeURIComponent(token)}`);
+  await until(page, () => window.coopTeleop?.role === 'operator' && window.coopTeleop.state && window.coopTeleop.conn.status === 'open', null, `the ${name} page to connect as operator`);
+  return page;
+}
 
 const consoleErrors = [];
 function watchConsole(page, name) {
   page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(`${name}: console error: ${m.text()}`); });
   page.on('pageerror', (e) => consoleErrors.push(`${name}: page error: ${e.message}`));
+}
+
+/**
+ * The console whose hello differs from the defaults: the page's commands go out at its
+ * command rate, the help and the Safety panel state its watchdog, a fraction limit reads as a
+ * percentage of the limit, and the grasp strain is coloured by its strain thresholds.
+ */
+async function tunedChecks() {
+  const ctx = await browser.newContext({ viewport: { width: 1280, height: 860 } });
+  step = 'tuned console: load and connect';
+  const page = await operate(ctx, tunedBase, 'tuned operator');
+  const h = await page.evaluate(() => window.coopTeleop.hello);
+  const said = { watchdog_s: h.control.watchdog_s, command_rate_hz: h.server.command_rate_hz, warn_m: h.control.strain.warn_m, freeze_m: h.control.strain.freeze_m };
+  check(Object.entries(tuned).every(([k, v]) => said[k] === v), `its hello carries the tuned settings ${tunedJson} (got ${JSON.stringify(said)})`);
+  await tunedRate(page);
+  await tunedWatchdog(page);
+  await tunedFractionLimit(page);
+  await tunedStrain(page);
+  await ctx.close();
+}
+
+async function tunedRate(page) {
+  step = 'tuned console: commands at its command rate';
+  const rate = tuned.command_rate_hz;
+  const hz = await commandRate(page);
+  check(hz > 0.8 * rate && hz < 1.2 * rate, `commands reach the server at about ${rate} Hz (measured ${hz.toFixed(1)} Hz)`);
+  await until(page, (r) => document.querySelector('#st-rate').textContent.endsWith(`/ ${r} Hz`), rate, `the Input panel to compare the rate sent with ${rate} Hz`);
+  log(`tuned console: commands at ${hz.toFixed(1)} Hz (hello: ${rate} Hz)`);
+}
+
+async function tunedWatchdog(page) {
+  step = 'tuned console: the watchdog in the help and the Safety panel';
+  const w = tuned.watchdog_s;
+  await until(page, (t) => document.querySelector('#st-watchdog').textContent === `ok (limit ${t} s)`, w, `the Watchdog row to say ok (limit ${w} s)`);
+  await page.keyboard.press('KeyH');
+  await until(page, (t) => !document.querySelector('#help').hidden && document.querySelector('#help').textContent.includes(`Commands older than ${t} s count as zero`), w, `the help to say commands older than ${w} s count as zero`);
+  await page.keyboard.press('KeyH');
+  log(`tuned console: help and Safety panel state the ${w} s watchdog`);
+}
+
+async function tunedFractionLimit(page) {
+  step = 'tuned console: a fraction limit as a percentage of the limit';
+  // Every state with a fraction limit, with the Safety panel's limit lines as that state drew them.
+  await page.evaluate(() => {
+    window.__fractionLimits = [];
+    window.coopTeleop.conn.addEventListener('state', (e) => {
+      const fractions = e.detail.safety.limits.filter((l) => l.unit === 'fraction');
+      if (fractions.length) window.__fractionLimits.push({ fractions, shown: document.querySelector('#st-limits').textContent });
+    });
+  });
+  await page.keyboard.press('Digit1');
+  await until(page, () => window.coopTeleop.state.mode.group === 1, null, 'group 1');
+  await page.click('.part-chip[data-part="husky.base"]');
+  await until(page, () => window.coopTeleop.state.mode.targets.join() === 'husky.base', null, 'group 1 on husky.base');
+  await page.keyboard.down('Space');
+  await page.keyboard.down('KeyW'); // full stick forward from rest: the base's acceleration limit acts
+  await until(page, () => window.__fractionLimits.length > 0, null, 'a base_accel (fraction) limit while husky.base starts at full stick');
+  await page.keyboard.up('KeyW');
+  await page.keyboard.up('Space');
+  for (const { fractions, shown } of await page.evaluate(() => window.__fractionLimits)) {
+    for (const l of fractions) {
+      const line = new RegExp(`${l.part} ${l.kind.replace(/_/g, ' ')} · margin [−-]?\\d+ % of the limit`);
+      check(line.test(shown), `the ${l.kind} limit (margin ${l.margin} of the limit) reads as a percentage of the limit, not as m/s or a bare number (shown: "${shown}")`);
+    }
+  }
+  log(`tuned console: husky.base at full stick from rest, Safety panel: "${await page.evaluate(() => window.__fractionLimits[0].shown)}"`);
+}
+
+async function tunedStrain(page) {
+  step = 'tuned console: grasp strain against its thresholds';
+  await until(page, () => window.coopTeleop.state.robots.every((r) => !r.base || r.base.cmd.every((v) => v === 0)), null, 'the bases to stop');
+  await page.keyboard.press('Digit4');
+  await until(page, () => window.coopTeleop.state.mode.group === 4 && window.coopTeleop.state.object?.held, null, 'group 4 holding the object');
+  await page.keyboard.down('Space');
+  await page.keyboard.down('KeyW');
+  await sleep(500);
+  await page.keyboard.up('KeyW');
+  await page.keyboard.up('Space');
+  // Between the tuned warn_m and the 2 mm an old UI coloured amber from: amber only from hello.
+  await until(page, (t) => {
+    const o = window.coopTeleop.state.object;
+    return o.held && o.grasp_strain > t.warn_m && o.grasp_strain < 0.002 && document.querySelector('#st-strain').dataset.level === 'warn';
+  }, tuned, `the grasp strain row to be amber above warn_m = ${tuned.warn_m} m`);
+  const guard = await text(page, '#st-guard');
+  const mm = (m) => `${Number((m * 1000).toPrecision(3))} mm`;
+  check(guard.includes(mm(tuned.warn_m)) && guard.includes(mm(tuned.freeze_m)), `the Strain guard row states both thresholds (shown: "${guard}")`);
+  log(`tuned console: strain ${(await text(page, '#st-strain'))} amber; guard "${guard}"`);
 }
 
 const browser = await chromium.launch({
@@ -139,12 +251,9 @@ let failed = null;
 try {
   const opCtx = await browser.newContext({ viewport: { width: 1280, height: 860 }, hasTouch: true });
   await opCtx.addInitScript(gamepadInit);
-  const op = await opCtx.newPage();
-  watchConsole(op, 'operator');
 
   step = 'load and connect';
-  await op.goto(`${base}/?token=${encodeURIComponent(token)}`);
-  await until(op, () => window.coopTeleop?.role === 'operator' && window.coopTeleop.state && window.coopTeleop.conn.status === 'open', null, 'the operator page to connect as operator');
+  const op = await operate(opCtx, base, 'operator');
   check((await text(op, '#role-badge')) === 'OPERATOR', 'role badge says OPERATOR');
   check(!(await op.evaluate(() => location.search)).includes('token'), 'the token is removed from the address bar');
   await until(op, () => /ms/.test(document.querySelector('#st-latency')?.textContent ?? ''), null, 'a ping/pong round trip');
@@ -163,10 +272,7 @@ try {
   log(`canvas ${png.width}×${png.height}: luminance variance ${stats.variance.toFixed(0)}, ${stats.colours} colours`);
 
   step = 'steady command rate';
-  const c0 = await op.evaluate(() => [performance.now(), window.coopTeleop.state.operator.command_seq]);
-  await sleep(2000);
-  const c1 = await op.evaluate(() => [performance.now(), window.coopTeleop.state.operator.command_seq]);
-  const hz = ((c1[1] - c0[1]) * 1000) / (c1[0] - c0[0]);
+  const hz = await commandRate(op);
   check(hz > 40 && hz < 60, `commands reach the server at about 50 Hz (measured ${hz.toFixed(1)} Hz)`);
   log(`commands at ${hz.toFixed(1)} Hz (server-side sequence numbers)`);
 
@@ -400,11 +506,13 @@ try {
   await until(obs, () => window.coopTeleop.conn.status === 'open' && window.coopTeleop.role === 'operator' && !document.querySelector('.alert-conn'), null, 'an automatic reconnection as operator', 10000);
   log('dropped link shown, reconnected automatically as operator');
 
+  await opCtx.close();
+  await obsCtx.close();
+  await tunedChecks();
+
   step = 'no console errors';
   await sleep(200);
   check(consoleErrors.length === 0, consoleErrors.join('\n'));
-  await opCtx.close();
-  await obsCtx.close();
 } catch (e) {
   failed = e;
 } finally {
