@@ -1,10 +1,24 @@
 // help.js — the help overlay (Back on the gamepad, H or ? on the keyboard, the Help button):
 // the gamepad layout as currently mapped, the keyboard and on-screen layouts, and a short
-// reminder of the mode groups and the safety rules. Generated from layout.js and the settings.
+// reminder of the mode groups and the safety rules. Generated from layout.js, the settings and
+// the server's rules (rules.js: the groups' traits, the watchdog).
 
 import { el } from './ui.js';
 import { ACTIONS, AXES, AXIS_LABELS, KEYBOARD, ONSCREEN, keyName } from './layout.js';
 import { bindingName } from './gamepad.js';
+import { allGroups, hasHello, rule } from './rules.js';
+import { whatMoves } from './mode.js';
+import { pickText } from './units.js';
+
+/** "Group 1: … Groups 2/3: …": what a click picks, groups that pick alike together. */
+function pickNote(groups) {
+  const alike = new Map();
+  for (const t of groups) {
+    const text = pickText(t);
+    alike.set(text, [...(alike.get(text) ?? []), t.group]);
+  }
+  return [...alike].map(([text, gs]) => `Group${gs.length > 1 ? 's' : ''} ${gs.join('/')}: ${text}.`).join(' ');
+}
 
 function table(rows, head) {
   return el('table', { class: 'help-table' },
@@ -35,22 +49,15 @@ export class Help {
       el('div', { class: 'help-head' }, el('h2', { text: 'Controls' }), close),
       el('p', { class: 'help-lead' },
         'Nothing moves unless the deadman is held (LB · Space · HOLD TO ENABLE). After connecting, after an e-stop reset and after a change of operator, release it once and press it again. ',
-        'Commands older than 0.2 s count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.'),
+        `Commands older than ${hasHello() ? `${rule('control.watchdog_s')} s` : "the server's watchdog time"} count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.`),
       el('div', { class: 'help-grid' },
         el('section', {}, el('h3', { text: `Gamepad (standard mapping, deadzone ${Math.round(this.settings.deadzone * 100)} %)` }), table(padRows, ['control', 'action'])),
         el('section', {}, el('h3', { text: 'Keyboard (hold Space to enable)' }), table(keyRows, ['key', 'action'])),
         el('section', {},
           el('h3', { text: 'On screen (mouse, pen or touch)' }), table(ONSCREEN, ['control', 'action']),
           el('h3', { text: 'Mode groups (paper, Table 1)' }),
-          table([
-            ['1', 'one arm (EE in world axes) or one base (body velocity)'],
-            ['2', 'one base moves, the object stays fixed in the world'],
-            ['3', 'one base moves and carries the object; the other arms follow'],
-            ['4', 'two or more arms move the object together'],
-            ['5', 'several bases move in formation carrying the object'],
-            ['6', 'several bases move in formation, the object stays fixed'],
-          ], ['group', 'what moves']),
-          el('p', { class: 'help-note', text: 'Direct selection: click a unit in the view or the unit list. Group 1: the clicked arm or base. Groups 2/3: its base. Groups 4–6: click to build a set (first picked base leads), then Apply. Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.' }))),
+          table(allGroups().map((t) => [String(t.group), whatMoves(t)]), ['group', 'what moves']),
+          el('p', { class: 'help-note', text: `Direct selection: click a unit in the view or the unit list. ${pickNote(allGroups())} Speed scale, deadzone and gamepad remapping live in Settings and are saved in this browser.` }))),
     ));
   }
 

@@ -1,13 +1,14 @@
 // status.js — the status panel: connection and role, round-trip latency, observers, the
 // safety state (deadman, e-stop, watchdog, re-arm, freezes), tracking and link per base, which
-// part limits the motion and its margin, grasp strain, localisation, and (operator) the input
-// devices with the command rate actually sent.
+// part limits the motion and its margin, grasp strain against the strain guard's thresholds
+// (hello.control.strain), localisation, and (operator) the input devices with the command rate
+// actually sent.
 
-import { el, setText, num } from './ui.js';
+import { el, setText, num, limitMargin } from './ui.js';
+import { rule } from './rules.js';
 
-const LIMIT_UNITS = {
-  reach: 'm', speed: 'm/s', angular_speed: 'rad/s', base_velocity: '', base_accel: '', follower_speed: 'm/s',
-};
+/** A length in millimetres with at most three significant digits ("6 mm", "0.001 mm"). */
+const mm = (m) => `${Number((m * 1000).toPrecision(3))} mm`;
 
 class Row {
   constructor(label, id) {
@@ -48,7 +49,7 @@ export class StatusPanel {
       row('localisation', 'Localisation'), this.tracking);
     const object = el('section', { class: 'st-section' },
       el('h3', { text: 'Object' }),
-      row('object', 'State'), row('strain', 'Grasp strain'));
+      row('object', 'State'), row('strain', 'Grasp strain'), row('guard', 'Strain guard'));
     // Safety and the object first; the unit list sits between (index.html), the rest below it.
     root.top.replaceChildren(safety, object);
     root.bottom.replaceChildren(tracking, link, this.inputSection);
@@ -75,41 +76,62 @@ export class StatusPanel {
    * @param {object} ctx { mySession, local: {deadmanInput, paused} | null }
    */
   update(s, ctx) {
-    const r = this.rows;
-    const sf = s.safety;
-    r.observers.set(String(s.clients?.observers ?? '—'));
     const op = s.operator ?? {};
-    if (!op.connected) r.operator.set('nobody operates', 'muted');
-    else if (op.session === ctx.mySession) r.operator.set('this page', 'ok');
-    else r.operator.set(`session ${op.session}`);
+    this.showClients(s, op, ctx.mySession);
+    this.showSafety(s.safety, op, ctx.local);
+    this.showLimits(s.safety.limits ?? []);
+    this.showFreeze(s.safety.freeze ?? []);
+    this.showTracking(s);
+    this.showObject(s.object);
+  }
 
+  /** Observers, and who operates. */
+  showClients(s, op, mySession) {
+    const r = this.rows;
+    r.observers.set(String(s.clients?.observers ?? '—'));
+    if (!op.connected) r.operator.set('nobody operates', 'muted');
+    else if (op.session === mySession) r.operator.set('this page', 'ok');
+    else r.operator.set(`session ${op.session}`);
+  }
+
+  /** Deadman (the server's and this page's), e-stop, watchdog (with its time), re-arm, step applied. */
+  showSafety(sf, op, local) {
+    const r = this.rows;
     if (sf.deadman) r.deadman.set(sf.rearm ? 'HELD — not armed' : 'HELD · enabled', sf.rearm ? 'warn' : 'ok');
-    else if (ctx.local?.deadmanInput) r.deadman.set(ctx.local.paused ? 'held here · paused' : 'held here', 'warn');
+    else if (local?.deadmanInput) r.deadman.set(local.paused ? 'held here · paused' : 'held here', 'warn');
     else r.deadman.set('released', 'muted');
     r.estop.set(sf.estop ? 'LATCHED' : 'clear', sf.estop ? 'danger' : 'ok');
-    r.watchdog.set(sf.watchdog ? (op.connected ? 'TRIPPED · commands late' : 'tripped · no commands') : 'ok',
+    const watchdog = rule('control.watchdog_s');
+    r.watchdog.set(sf.watchdog ? (op.connected ? `TRIPPED · commands late (> ${watchdog} s)` : 'tripped · no commands') : `ok (limit ${watchdog} s)`,
       sf.watchdog ? (op.connected ? 'warn' : 'muted') : 'ok');
     if (!op.connected) r.rearm.set('— (no operator)', 'muted');
     else r.rearm.set(sf.rearm ? 'release and press the deadman' : 'armed', sf.rearm ? 'warn' : 'ok');
     const scale = Number.isFinite(sf.step_scale) ? sf.step_scale : 1;
     r.step.set(`${Math.round(scale * 100)} %`, scale < 0.999 ? 'warn' : 'ok');
+  }
 
-    const limits = sf.limits ?? [];
-    const lkey = limits.map((l) => `${l.part}:${l.kind}:${num(l.margin, 3)}`).join('|');
-    if (this.lkey !== lkey) {
-      this.lkey = lkey;
-      this.limits.replaceChildren(...(limits.length
-        ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
-          el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${num(l.margin, 3)} ${LIMIT_UNITS[l.kind] ?? ''}`))
-        : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
-    }
-    const freeze = sf.freeze ?? [];
+  /** The limits acting: part, kind and margin in its unit. */
+  showLimits(limits) {
+    const lkey = limits.map((l) => `${l.part}:${l.kind}:${limitMargin(l)}`).join('|');
+    if (this.lkey === lkey) return;
+    this.lkey = lkey;
+    this.limits.replaceChildren(...(limits.length
+      ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
+        el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${limitMargin(l)}`))
+      : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
+  }
+
+  /** Why cooperative motion is frozen, if it is. */
+  showFreeze(freeze) {
     const fkey = freeze.map((f) => f.message).join('|');
-    if (this.fkey !== fkey) {
-      this.fkey = fkey;
-      this.freeze.replaceChildren(...freeze.map((f) => el('div', { class: 'st-item', dataset: { level: 'danger' }, text: `frozen: ${f.message}` })));
-    }
+    if (this.fkey === fkey) return;
+    this.fkey = fkey;
+    this.freeze.replaceChildren(...freeze.map((f) => el('div', { class: 'st-item', dataset: { level: 'danger' }, text: `frozen: ${f.message}` })));
+  }
 
+  /** The localisation link, and each base's tracking and link. */
+  showTracking(s) {
+    const r = this.rows;
     const loc = s.localisation;
     if (loc) r.localisation.set(`${loc.up ? 'up' : 'DOWN'} · ${loc.detail ?? loc.kind}`, loc.up ? 'ok' : 'danger');
     const bases = s.robots.filter((x) => x.base);
@@ -123,28 +145,34 @@ export class StatusPanel {
           el('b', { text: `${x.id}.base` }), ` ${ok ? 'tracked' : 'UNTRACKED'}${link ? '' : ' · link down'}`);
       }) : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'no mobile bases' })]));
     }
-    if (!sf.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
+    if (!s.safety.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
+  }
 
-    const o = s.object;
+  /** The object, its grasp strain against the strain guard's thresholds, and the thresholds. */
+  showObject(o) {
+    const r = this.rows;
+    const warnAt = rule('control.strain.warn_m');
+    const freezeAt = rule('control.strain.freeze_m');
+    r.guard.set(`warn ${mm(warnAt)} · freeze ${mm(freezeAt)}`, 'muted');
     if (!o) {
       r.object.set('none', 'muted');
       r.strain.set('—', 'muted');
-    } else {
-      r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
-      const mm = o.grasp_strain * 1000;
-      const level = !o.held ? 'muted' : mm < 2 ? 'ok' : mm < 10 ? 'warn' : 'danger';
-      r.strain.set(`${num(mm, 2)} mm (${o.strain_source})`, level);
+      return;
     }
+    r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
+    const strain = o.grasp_strain;
+    const level = !o.held ? 'muted' : strain > freezeAt ? 'danger' : strain > warnAt ? 'warn' : 'ok';
+    r.strain.set(`${num(strain * 1000, 2)} mm (${o.strain_source})`, level);
   }
 
-  /** @param {object|null} info { source, pad, rate, speed, precision, axes, sent, serverPad } */
+  /** @param {object|null} info { source, pad, rate, rateWanted, speed, precision, axes, sent, stalls } */
   showInput(info) {
     this.inputSection.hidden = !info;
     if (!info) return;
     const r = this.rows;
     r.source.set(info.source === 'server_gamepad' ? 'server gamepad' : 'this browser', info.source === 'browser' ? 'ok' : 'warn');
     r.gamepad.set(info.pad ? `${info.pad.slice(0, 34)}${info.pad.length > 34 ? '…' : ''}${info.standard ? '' : ' (non-standard!)'}` : 'none (keys / on-screen)', info.pad ? (info.standard ? 'ok' : 'warn') : 'muted');
-    r.rate.set(`${info.rate} Hz`, info.rate >= 40 ? 'ok' : 'warn');
+    r.rate.set(`${info.rate} / ${info.rateWanted} Hz`, info.rate >= 0.8 * info.rateWanted ? 'ok' : 'warn');
     r.speed.set(`${Math.round(info.speed * 100)} %${info.precision ? ' · precision ×0.25' : ''}`);
     r.axes.set(`translate ${info.axes?.translation_axes ?? '—'} · rotate ${info.axes?.rotation_axes === 'local' ? 'object' : info.axes?.rotation_axes ?? '—'}`);
     r.stalls.set(info.stalls ? `${info.stalls} commands zeroed (page too slow)` : 'none', info.stalls ? 'warn' : 'ok');
