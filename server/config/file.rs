@@ -252,6 +252,19 @@ pub struct ServerConfig {
     /// How often the operator's console sends its command (it is told so in `hello`), Hz,
     /// 10 to 200. Three periods must fit in `control.watchdog_s`. Default 50.
     pub command_rate_hz: f64,
+    /// Open client connections at most, HTTP and WebSocket together (8 to 65536; lowered at
+    /// start to what the open-file limit allows). When full, the oldest idle connection is
+    /// closed to make room, so a newcomer always gets in. Default 512.
+    pub max_connections: usize,
+    /// Observer WebSockets at most (1 to `max_connections` − 8); the operator's always gets
+    /// in. Default 200.
+    pub max_observers: usize,
+    /// Host names the console answers to besides IP addresses, `localhost` and this machine's
+    /// name (a request naming another host is refused: DNS rebinding). Default none.
+    pub allowed_hosts: Vec<String>,
+    /// Web origins (`http[s]://host[:port]`) whose pages may open a WebSocket besides the
+    /// console's own. Default none.
+    pub allowed_origins: Vec<String>,
 }
 
 impl Default for ServerConfig {
@@ -263,6 +276,10 @@ impl Default for ServerConfig {
             max_message_bytes: 8192,
             max_messages_per_s: 400,
             command_rate_hz: 50.0,
+            max_connections: 512,
+            max_observers: 200,
+            allowed_hosts: Vec::new(),
+            allowed_origins: Vec::new(),
         }
     }
 }

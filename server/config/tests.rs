@@ -86,6 +86,11 @@ fn every_numeric_setting_is_checked() {
         ("localisation.filter", "position_noise_m", "0"),
         ("localisation.filter", "settle_s", "inf"),
         ("server", "command_rate_hz", "5"),
+        ("server", "max_connections", "4"),
+        ("server", "max_observers", "510"),
+        ("server", "allowed_hosts", "[\"robots.lab:8080\"]"),
+        ("server", "allowed_origins", "[\"https://ops.lab/console\"]"),
+        ("server", "allowed_origins", "[\"ops.lab\"]"),
     ] {
         let text = format!("[{section}]\n{key} = {value}\n{TWO_FIXED}");
         let msg = refusal(&text);

@@ -379,6 +379,40 @@ fn server(config: &Config, c: &mut Checks) {
         "must be at least 10",
     );
     c.check(
+        &["server", "max_connections"],
+        (8..=65536).contains(&s.max_connections),
+        "must be 8 to 65536 connections",
+    );
+    c.check(
+        &["server", "max_observers"],
+        s.max_observers >= 1 && s.max_observers + 8 <= s.max_connections.max(8),
+        "must be at least 1 and at most max_connections - 8 (room for the operator and /healthz)",
+    );
+    for (i, h) in s.allowed_hosts.iter().enumerate() {
+        let ok = !h.is_empty()
+            && h.len() <= 253
+            && h.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.');
+        if !ok {
+            c.issue(
+                &["server", "allowed_hosts"],
+                format!("entry {i} `{h}` must be a host name (letters, digits, '-', '.'), without port or scheme"),
+            );
+        }
+    }
+    for (i, o) in s.allowed_origins.iter().enumerate() {
+        let rest = o
+            .strip_prefix("http://")
+            .or_else(|| o.strip_prefix("https://"));
+        let ok = rest.is_some_and(|r| !r.is_empty() && !r.contains('/'));
+        if !ok {
+            c.issue(
+                &["server", "allowed_origins"],
+                format!("entry {i} `{o}` must be an origin: http:// or https://, a host, an optional :port, no path"),
+            );
+        }
+    }
+    c.check(
         &["server", "bind"],
         s.bind.parse::<std::net::SocketAddr>().is_ok(),
         "must be an address with a port, e.g. \"127.0.0.1:8080\" or \"0.0.0.0:8080\"",

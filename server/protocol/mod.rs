@@ -77,6 +77,9 @@ pub enum RoleReason {
     Released,
     /// Another connection took the role over.
     TakenOver,
+    /// This connection stopped taking frames or answering pings: the role was taken away
+    /// (motion stopped at once).
+    Unresponsive,
 }
 
 /// `role`: the connection's role changed.
@@ -171,6 +174,19 @@ pub struct Health<'a> {
     pub observers: usize,
     /// An operator is connected.
     pub operator: bool,
+    /// Client connections (HTTP and WebSocket).
+    pub connections: ConnectionsInfo,
+}
+
+/// The console's client connections, in `/healthz`.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct ConnectionsInfo {
+    /// Open now.
+    pub open: usize,
+    /// The most it holds (`[server] max_connections`, or less under the open-file limit).
+    pub max: usize,
+    /// Refused since start because it was full and none was idle.
+    pub refused: u64,
 }
 
 /// The JSON Schema of every message: `server` (what the server sends on the WebSocket),

@@ -307,4 +307,30 @@ pub struct LoopStats {
     pub max_tick_ms: f64,
     /// Last tick's computation, milliseconds.
     pub last_tick_ms: f64,
+    /// How late ticks woke against their schedule over the last 5 s: median, milliseconds.
+    pub late_p50_ms: f64,
+    /// The 99th percentile of that, milliseconds.
+    pub late_p99_ms: f64,
+    /// The latest of that, milliseconds.
+    pub late_max_ms: f64,
+    /// The scheduling the loop thread got.
+    pub priority: LoopPriority,
+}
+
+/// The scheduling priority of the control-loop thread.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct LoopPriority {
+    /// Real-time scheduling (SCHED_FIFO) was granted.
+    pub real_time: bool,
+    /// What was granted ("SCHED_FIFO 20"), or why not.
+    pub detail: &'static str,
+}
+
+impl Default for LoopPriority {
+    fn default() -> Self {
+        LoopPriority {
+            real_time: false,
+            detail: "starting",
+        }
+    }
 }

@@ -144,8 +144,10 @@ fn ticks(
     let mut next = Instant::now();
     let mut stats = LoopStats {
         rate_hz,
+        priority: super::timing::request_priority(),
         ..LoopStats::default()
     };
+    let mut lateness = super::timing::Lateness::new(rate_hz);
     let mut motion = MotionInfo::default();
     let mut poses: Vec<Option<Stamped>> = vec![None; m];
     let mut last_world_from_base: Vec<Option<Iso>> = vec![None; m];
@@ -153,6 +155,11 @@ fn ticks(
     tracing::info!(rate_hz, "control loop started");
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
+        if let Some(late) = lateness.record(started.saturating_duration_since(next)) {
+            stats.late_p50_ms = late.p50_ms;
+            stats.late_p99_ms = late.p99_ms;
+            stats.late_max_ms = late.max_ms;
+        }
         let now = clock.now();
         desk.set_tick(stats.ticks + 1);
 

@@ -150,10 +150,10 @@ impl Desk {
         self.tick.store(tick, Ordering::Relaxed);
     }
 
-    /// Checks a token (constant time in the token's length).
+    /// Checks a token in constant time (only its length can be told apart).
     pub(crate) fn token_ok(&self, token: &str) -> bool {
-        let (a, b) = (self.token.as_bytes(), token.as_bytes());
-        a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+        use subtle::ConstantTimeEq;
+        bool::from(self.token.as_bytes().ct_eq(token.as_bytes()))
     }
 
     /// Gives session `session` the operator role. With `takeover`, the current operator is told

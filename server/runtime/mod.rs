@@ -10,11 +10,15 @@ mod backends;
 pub(crate) mod control_loop;
 pub(crate) mod desk;
 pub(crate) mod snapshot;
+mod timing;
 
 use crate::backend::Clock;
 use crate::config::{self, ConfigError, Plan};
 use crate::control::Controller;
 use crate::system::System;
+use crate::web::listener;
+use crate::web::tls::Tls;
+pub use crate::web::tls::TlsSource;
 use anyhow::Context;
 use desk::Desk;
 use rand::Rng;
@@ -40,10 +44,32 @@ pub struct ServeArgs {
     /// port; 0.0.0.0:8080 accepts browsers on other machines.
     #[arg(long)]
     pub bind: Option<String>,
-    /// Operator token (default: a random one, printed at start).
+    /// Operator token, at least 12 printable characters (default: a random one of 32 hex
+    /// digits, printed at start).
     #[arg(long)]
     pub operator_token: Option<String>,
+    /// Serve HTTPS/WSS with this PEM certificate chain (with `--tls-key`).
+    #[arg(long, requires = "tls_key", conflicts_with = "tls")]
+    pub tls_cert: Option<PathBuf>,
+    /// The PEM private key of `--tls-cert`.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// `--tls self-signed`: serve HTTPS/WSS with a certificate made at start for this
+    /// machine's names and addresses; its SHA-256 fingerprint is printed to check against
+    /// the browser's warning.
+    #[arg(long, value_enum)]
+    pub tls: Option<TlsMode>,
 }
+
+/// `--tls` modes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TlsMode {
+    /// A certificate made at start (for a lab without a CA).
+    SelfSigned,
+}
+
+/// Shortest operator token accepted.
+pub const MIN_TOKEN_LEN: usize = 12;
 
 /// A running console.
 pub struct Console {
@@ -51,6 +77,8 @@ pub struct Console {
     pub addr: SocketAddr,
     /// The operator token.
     pub token: String,
+    /// The TLS certificate's SHA-256 fingerprint, when serving HTTPS.
+    pub fingerprint: Option<String>,
     stop_server: Option<oneshot::Sender<()>>,
     server: Option<tokio::task::JoinHandle<()>>,
     control: Option<control_loop::LoopHandle>,
@@ -81,10 +109,19 @@ pub fn random_token() -> String {
 
 impl Console {
     /// Starts everything on the current tokio runtime.
-    pub async fn start(plan: Plan, bind: &str, token: String) -> anyhow::Result<Console> {
-        if token.is_empty() || token.len() > 256 || !token.chars().all(|c| c.is_ascii_graphic()) {
+    pub async fn start(
+        plan: Plan,
+        bind: &str,
+        token: String,
+        tls: Option<&TlsSource>,
+    ) -> anyhow::Result<Console> {
+        if token.len() < MIN_TOKEN_LEN
+            || token.len() > 256
+            || !token.chars().all(|c| c.is_ascii_graphic())
+        {
             anyhow::bail!(
-                "the operator token must be 1 to 256 printable ASCII characters without spaces"
+                "the operator token must be {MIN_TOKEN_LEN} to 256 printable ASCII characters \
+                 without spaces (leave --operator-token out for a random one)"
             );
         }
         let system = Arc::new(plan.system.clone());
@@ -107,33 +144,39 @@ impl Console {
             snapshots: snap_tx,
         })
         .context("cannot start the control loop thread")?;
+        let tls = tls.map(Tls::new).transpose()?;
         let listener = tokio::net::TcpListener::bind(bind)
             .await
             .with_context(|| format!("cannot listen on {bind}"))?;
         let addr = listener.local_addr()?;
-        // Every state and reply is a small frame that must go out at once: no Nagle delay.
-        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::warn!("cannot set TCP_NODELAY on a connection: {e}");
-            }
-        });
+        let limits = listener::Limits {
+            max_connections: listener::connection_cap(plan.server.max_connections),
+        };
         let gamepad = crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock);
-        let app = crate::web::app(&plan, Arc::clone(&system), desk, clock, snap_rx);
+        let registry = Arc::new(listener::Registry::default());
+        let app = crate::web::app(
+            &plan,
+            Arc::clone(&system),
+            desk,
+            clock,
+            snap_rx,
+            crate::web::Serving {
+                tls: tls.is_some(),
+                connections: Arc::clone(&registry),
+                max_connections: limits.max_connections,
+            },
+        );
         let router = crate::web::router(app);
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
-        let server = tokio::spawn(async move {
-            let served = axum::serve(listener, router)
-                .with_graceful_shutdown(async {
-                    let _ = stop_rx.await;
-                })
-                .await;
-            if let Err(e) = served {
-                tracing::error!("web server stopped: {e}");
-            }
-        });
+        let fingerprint = tls.as_ref().map(|t| t.fingerprint.clone());
+        let acceptor = tls.map(|t| t.acceptor);
+        let server = tokio::spawn(listener::serve(
+            listener, router, limits, registry, acceptor, stop_rx,
+        ));
         Ok(Console {
             addr,
             token,
+            fingerprint,
             stop_server: Some(stop_tx),
             server: Some(server),
             control: Some(control),
@@ -155,6 +198,26 @@ impl Console {
             let _ = tokio::task::spawn_blocking(move || c.stop()).await;
         }
     }
+}
+
+/// Names a self-signed certificate is made for: `localhost`, this machine's name, the bind
+/// address when it is a specific one, and the loopback addresses.
+fn certificate_names(bind: &str) -> Vec<String> {
+    let mut names = vec!["localhost".to_string(), "127.0.0.1".into(), "::1".into()];
+    if let Ok(host) = std::fs::read_to_string("/proc/sys/kernel/hostname") {
+        let host = host.trim();
+        if !host.is_empty() {
+            names.push(host.to_string());
+            names.push(format!("{host}.local"));
+        }
+    }
+    if let Ok(addr) = bind.parse::<SocketAddr>()
+        && !addr.ip().is_unspecified()
+        && !addr.ip().is_loopback()
+    {
+        names.push(addr.ip().to_string());
+    }
+    names
 }
 
 /// The snapshot served before the loop's first tick: one controller step with no feedback.
@@ -273,6 +336,16 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let (plan, source) = load_config(args.config.as_deref())?;
     let bind = args.bind.unwrap_or_else(|| plan.server.bind.clone());
     let token = args.operator_token.unwrap_or_else(random_token);
+    let tls = match (&args.tls_cert, &args.tls_key, args.tls) {
+        (Some(cert), Some(key), _) => Some(TlsSource::Files {
+            cert: cert.clone(),
+            key: key.clone(),
+        }),
+        (_, _, Some(TlsMode::SelfSigned)) => Some(TlsSource::SelfSigned {
+            names: certificate_names(&bind),
+        }),
+        _ => None,
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -285,10 +358,18 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             plan.system.n(),
             plan.system.m()
         );
-        let console = Console::start(plan, &bind, token).await?;
+        let console = Console::start(plan, &bind, token, tls.as_ref()).await?;
         let addr = console.addr;
-        println!("listening on http://{addr}");
-        println!("operator: http://{addr}/?token={}", console.token);
+        let scheme = if console.fingerprint.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        println!("listening on {scheme}://{addr}");
+        println!("operator: {scheme}://{addr}/?token={}", console.token);
+        if let Some(f) = &console.fingerprint {
+            println!("TLS certificate SHA-256 fingerprint: {f}");
+        }
         if addr.ip().is_unspecified() {
             println!(
                 "(from other machines use this machine's address instead of {})",

@@ -21,7 +21,7 @@ struct Static;
 #[include = "LICENSE"]
 struct Three;
 
-fn serve(data: Option<rust_embed::EmbeddedFile>, path: &str) -> Response {
+fn serve(data: Option<rust_embed::EmbeddedFile>) -> Response {
     match data {
         Some(file) => {
             let mime = file.metadata.mimetype().to_string();
@@ -34,20 +34,49 @@ fn serve(data: Option<rust_embed::EmbeddedFile>, path: &str) -> Response {
             )
                 .into_response()
         }
-        None => (StatusCode::NOT_FOUND, format!("no such file: /{path}")).into_response(),
+        // The path is not echoed back: nothing a client sends is reflected into a page.
+        None => (StatusCode::NOT_FOUND, "no such file\n").into_response(),
     }
+}
+
+/// SHA-256 (base64) of each inline `<script>` of `index.html` (its import map), for the
+/// Content-Security-Policy: the page's only inline script, allowed by hash, not wholesale.
+pub(super) fn inline_script_hashes() -> Vec<String> {
+    use base64::Engine;
+    let Some(index) = Static::get("index.html") else {
+        return Vec::new();
+    };
+    let html = String::from_utf8_lossy(&index.data);
+    let mut hashes = Vec::new();
+    let mut rest = html.as_ref();
+    while let Some(open) = rest.find("<script") {
+        rest = &rest[open..];
+        let Some(tag_end) = rest.find('>') else { break };
+        let tag = &rest[..tag_end];
+        let body_start = tag_end + 1;
+        let Some(close) = rest[body_start..].find("</script>") else {
+            break;
+        };
+        if !tag.contains("src=") {
+            let body = &rest[body_start..body_start + close];
+            let digest = ring::digest::digest(&ring::digest::SHA256, body.as_bytes());
+            hashes.push(base64::engine::general_purpose::STANDARD.encode(digest.as_ref()));
+        }
+        rest = &rest[body_start + close..];
+    }
+    hashes
 }
 
 /// `GET /`.
 pub(super) async fn index() -> Response {
-    serve(Static::get("index.html"), "index.html")
+    serve(Static::get("index.html"))
 }
 
 /// `GET /{path}`: our files, and three.js under `/vendor/three/`.
 pub(super) async fn file(Path(path): Path<String>) -> Response {
     match path.strip_prefix("vendor/three/") {
-        Some(rest) => serve(Three::get(rest), &path),
-        None => serve(Static::get(&path), &path),
+        Some(rest) => serve(Three::get(rest)),
+        None => serve(Static::get(&path)),
     }
 }
 

@@ -10,7 +10,10 @@
 //! loop or the other clients.
 
 mod assets;
+mod guard;
+pub(crate) mod listener;
 pub(crate) mod session;
+pub(crate) mod tls;
 
 use crate::backend::Clock;
 use crate::config::Plan;
@@ -21,7 +24,7 @@ use crate::system::System;
 use axum::Router;
 use axum::extract::State;
 use axum::extract::ws::Utf8Bytes;
-use axum::http::{StatusCode, header};
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use std::sync::Arc;
@@ -50,6 +53,25 @@ pub(crate) struct App {
     pub states: broadcast::Sender<Utf8Bytes>,
     /// The loop's snapshots (for health).
     pub snapshots: watch::Receiver<Arc<Snapshot>>,
+    /// How the console is served (TLS, the open connections).
+    pub serving: Serving,
+    /// The hosts and origins it answers to.
+    allowed: guard::Allowed,
+    /// Wrong operator tokens per address.
+    failures: guard::Failures,
+    /// The Content-Security-Policy header.
+    csp: HeaderValue,
+}
+
+/// How the console is served.
+#[derive(Clone, Debug)]
+pub(crate) struct Serving {
+    /// Over TLS (https, wss).
+    pub tls: bool,
+    /// The open connections.
+    pub connections: Arc<listener::Registry>,
+    /// The most it holds.
+    pub max_connections: usize,
 }
 
 /// Builds the shared state and starts the broadcaster on the current runtime.
@@ -59,6 +81,7 @@ pub(crate) fn app(
     desk: Arc<Desk>,
     clock: Clock,
     snapshots: watch::Receiver<Arc<Snapshot>>,
+    serving: Serving,
 ) -> Arc<App> {
     let info = ConsoleInfo::new(plan);
     let modes = serde_json::to_string(&info.modes).unwrap_or_else(|_| "null".into());
@@ -77,6 +100,13 @@ pub(crate) fn app(
         latest,
         states,
         snapshots,
+        serving,
+        allowed: guard::Allowed::new(&plan.server.allowed_hosts, &plan.server.allowed_origins),
+        failures: guard::Failures::default(),
+        csp: HeaderValue::from_str(&guard::content_security_policy(
+            &assets::inline_script_hashes(),
+        ))
+        .unwrap_or_else(|_| HeaderValue::from_static("default-src 'self'")),
     });
     tokio::spawn(broadcast_states(Arc::clone(&app), latest_tx));
     app
@@ -116,7 +146,41 @@ pub(crate) fn router(app: Arc<App>) -> Router {
         .route("/ws", get(session::upgrade))
         .route("/", get(assets::index))
         .route("/{*path}", get(assets::file))
+        .layer(axum::middleware::from_fn_with_state(
+            Arc::clone(&app),
+            guard_request,
+        ))
         .with_state(app)
+}
+
+/// Every request: its `Host` must name this console (DNS rebinding); every response: the
+/// security headers.
+async fn guard_request(
+    State(app): State<Arc<App>>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let host = request
+        .headers()
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .or_else(|| request.uri().authority().map(|a| a.as_str()))
+        .unwrap_or("");
+    let mut response = if app.allowed.host(host) {
+        next.run(request).await
+    } else {
+        tracing::warn!(
+            "refused a request for host `{}`: not this console (add it to [server] allowed_hosts)",
+            host.chars().take(64).collect::<String>()
+        );
+        (
+            StatusCode::MISDIRECTED_REQUEST,
+            "this console does not answer to that host name: add it to [server] allowed_hosts\n",
+        )
+            .into_response()
+    };
+    guard::add_security_headers(response.headers_mut(), &app.csp);
+    response
 }
 
 fn json_response(status: StatusCode, body: String) -> Response {
@@ -135,7 +199,13 @@ async fn healthz(State(app): State<Arc<App>>) -> Response {
     let snap = Arc::clone(&app.snapshots.borrow());
     let age = app.clock.now() - snap.output.time;
     let ok = age < 0.5;
+    let connections = &app.serving.connections;
     let body = Health {
+        connections: crate::protocol::ConnectionsInfo {
+            open: connections.open(),
+            max: app.serving.max_connections,
+            refused: connections.refused(),
+        },
         ok,
         control_loop: if ok { "running" } else { "stalled" },
         last_tick_age_s: age,

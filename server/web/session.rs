@@ -1,12 +1,26 @@
-//! One WebSocket connection: role negotiation, the read loop with its limits, the write loop.
+//! One WebSocket connection: admission, role negotiation, the read loop with its limits, the
+//! write loop, and liveness.
 //!
-//! `GET /ws?role=observer`, or `?role=operator&token=TOKEN[&takeover=1]`. The first frame is
+//! `GET /ws?role=observer`, or `?role=operator&token=TOKEN[&takeover=1]`. Admission: the
+//! page's `Origin` must be the console's own (or configured), and at most
+//! `[server] max_observers` observers are let in (the operator always is). The first frame is
 //! always `hello` with the role granted. A refused operator request gets an `error` frame
 //! (`unauthorized`, `operator_busy`) and the connection stays open as an observer, which can
-//! `claim` the role later. Reads are size- and rate-limited; every refused message gets an
-//! `error` frame and changes nothing. Writes come from the shared state stream (a bounded
-//! queue per client that drops the oldest state) and a small queue of direct replies; a client
-//! that does not take a write within [`WRITE_TIMEOUT`] is disconnected.
+//! `claim` the role later; an address that sends [`super::guard::MAX_FAILURES`] wrong tokens within a
+//! minute is refused for a while, and each failure is logged (never the token).
+//!
+//! Reads are size- and rate-limited; every refused message gets an `error` frame and changes
+//! nothing; a client that keeps sending at more than twice the rate is disconnected (close
+//! code 1008), a frame over [`TRANSPORT_LIMIT`] closes with 1009. Writes come from the shared
+//! state stream (a bounded queue per client that drops the oldest state) and a small queue of
+//! direct replies; the socket's own write buffer is bounded too, so a client that does not read
+//! (even one flooding WebSocket pings) costs a bounded amount of memory.
+//!
+//! Liveness: the server pings every connection. The operator is pinged every
+//! [`OPERATOR_PING_EVERY`] and loses the role (motion stops at once) when a pong is
+//! [`OPERATOR_TIMEOUT`] late or a write has been stuck that long; any connection whose pong
+//! is [`PONG_TIMEOUT`] late, or that does not take a write within [`WRITE_TIMEOUT`], is
+//! dropped.
 
 use super::App;
 use crate::protocol::client::{Claim, Ping};
@@ -15,24 +29,37 @@ use crate::protocol::{
     ServerMessage,
 };
 use crate::runtime::desk::ClaimError;
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
-use axum::extract::{Query, State};
-use axum::response::Response;
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
+use axum::extract::{ConnectInfo, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
 use futures_util::{SinkExt, StreamExt};
 use serde::Deserialize;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::{broadcast, mpsc, watch};
 
 /// A client that cannot take a frame for this long is dropped.
 pub(crate) const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
-/// Transport limit: a frame larger than this closes the connection (the protocol limit,
-/// `server.max_message_bytes`, is enforced with an error frame below it).
+/// Transport limit: a frame larger than this closes the connection with 1009 (the protocol
+/// limit, `server.max_message_bytes`, is enforced with an error frame below it).
 pub(crate) const TRANSPORT_LIMIT: usize = 1 << 20;
+/// Most bytes of frames waiting in a connection's own write buffer (states, replies, pongs).
+pub(crate) const WRITE_BUFFER_LIMIT: usize = 4 << 20;
 /// Slots of a connection's reply queue that pongs may not take.
 const RESERVED_REPLIES: usize = 16;
-/// Server pings keep idle connections alive and detect dead ones.
-const PING_EVERY: Duration = Duration::from_secs(5);
+/// Observers are pinged this often.
+pub(crate) const PING_EVERY: Duration = Duration::from_secs(2);
+/// The operator is pinged this often.
+pub(crate) const OPERATOR_PING_EVERY: Duration = Duration::from_millis(200);
+/// A connection whose last pong is older than this is dropped.
+pub(crate) const PONG_TIMEOUT: Duration = Duration::from_secs(10);
+/// The operator loses the role when its last pong, or a stuck write, is older than this.
+pub(crate) const OPERATOR_TIMEOUT: Duration = Duration::from_secs(1);
+/// Rate-limit violations are counted over windows this long.
+const FLOOD_WINDOW: Duration = Duration::from_secs(5);
 
 /// Query parameters of `/ws`.
 #[derive(Debug, Deserialize)]
@@ -46,43 +73,109 @@ pub(crate) struct WsQuery {
 pub(crate) async fn upgrade(
     ws: WebSocketUpgrade,
     Query(q): Query<WsQuery>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
     State(app): State<Arc<App>>,
 ) -> Response {
+    let text = |h| headers.get(h).and_then(|v| v.to_str().ok());
+    let origin = text(header::ORIGIN);
+    let host = text(header::HOST).unwrap_or("");
+    if !app.allowed.origin(origin, host, app.serving.tls) {
+        let origin = origin.unwrap_or("").chars().take(64).collect::<String>();
+        tracing::warn!(
+            "refused a WebSocket from {peer}: page origin `{origin}` is not this console's"
+        );
+        return (
+            StatusCode::FORBIDDEN,
+            "pages of another origin may not connect: add it to [server] allowed_origins\n",
+        )
+            .into_response();
+    }
+    let wants_operator = q.role.as_deref() == Some("operator");
+    if !wants_operator && app.desk.observers() >= app.config.max_observers {
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!(
+                "the console already has {} observers ([server] max_observers)\n",
+                app.config.max_observers
+            ),
+        )
+            .into_response();
+    }
     ws.max_message_size(TRANSPORT_LIMIT)
         .max_frame_size(TRANSPORT_LIMIT)
-        .on_upgrade(move |socket| run(socket, q, app))
+        .max_write_buffer_size(WRITE_BUFFER_LIMIT)
+        .on_upgrade(move |socket| run(socket, q, peer.ip(), app))
 }
 
-fn role_json(role: RoleName, reason: RoleReason) -> String {
+fn role_json(role: RoleName, reason: RoleReason, message: Option<String>) -> String {
     ServerMessage::Role(Role {
         role,
         reason,
-        message: None,
+        message,
     })
     .to_json()
 }
 
-fn claim_error(e: ClaimError) -> ProtocolError {
-    match e {
-        ClaimError::Unauthorized => {
-            ProtocolError::new("unauthorized", "wrong operator token: you are an observer")
+/// Claims the operator role for `id` with `token`, throttling wrong tokens per address.
+fn claim(
+    app: &App,
+    id: u64,
+    ip: IpAddr,
+    token: &str,
+    takeover: bool,
+    notify: mpsc::Sender<String>,
+) -> Result<(), ProtocolError> {
+    if let Err(wait) = app.failures.check(ip) {
+        return Err(ProtocolError::new(
+            "unauthorized",
+            format!("too many wrong tokens from your address: try again in {wait} s"),
+        ));
+    }
+    match app.desk.claim(id, token, takeover, notify) {
+        Ok(()) => {
+            app.failures.succeed(ip);
+            Ok(())
         }
-        ClaimError::Busy => ProtocolError::new(
+        Err(ClaimError::Unauthorized) => {
+            let failures = app.failures.fail(ip);
+            tracing::warn!(session = id, %ip, failures, "wrong operator token");
+            Err(ProtocolError::new(
+                "unauthorized",
+                "wrong operator token: you are an observer",
+            ))
+        }
+        Err(ClaimError::Busy) => Err(ProtocolError::new(
             "operator_busy",
             "someone else operates: you are an observer (ask with takeover to take the role)",
-        ),
+        )),
     }
 }
 
-/// A token bucket: `rate` messages per second, bursts up to `rate`.
+/// A token bucket: `rate` messages per second, bursts up to `rate`; refusals counted per
+/// [`FLOOD_WINDOW`].
 struct Bucket {
     rate: f64,
     tokens: f64,
     at: Instant,
     warned: Option<Instant>,
+    window: Instant,
+    refused: u64,
 }
 
 impl Bucket {
+    fn new(rate: u32) -> Bucket {
+        let now = Instant::now();
+        Bucket {
+            rate: f64::from(rate),
+            tokens: f64::from(rate),
+            at: now,
+            warned: None,
+            window: now,
+            refused: 0,
+        }
+    }
+
     fn take(&mut self) -> bool {
         let now = Instant::now();
         self.tokens =
@@ -92,12 +185,69 @@ impl Bucket {
             self.tokens -= 1.0;
             true
         } else {
+            if now.duration_since(self.window) > FLOOD_WINDOW {
+                self.window = now;
+                self.refused = 0;
+            }
+            self.refused += 1;
             false
+        }
+    }
+
+    /// More messages refused in the current window than the limit lets through in it: the
+    /// client sends at more than twice the rate.
+    fn flooding(&self) -> bool {
+        self.refused as f64 > self.rate * FLOOD_WINDOW.as_secs_f64()
+    }
+}
+
+/// What the read side and the write side of a connection know of each other.
+struct Liveness {
+    start: Instant,
+    /// Milliseconds since `start` of the last pong (or of the start).
+    last_pong_ms: AtomicU64,
+    /// Milliseconds since `start` at which the write in progress began, 0 when none is.
+    writing_since_ms: AtomicU64,
+}
+
+impl Liveness {
+    fn new() -> Liveness {
+        Liveness {
+            start: Instant::now(),
+            last_pong_ms: AtomicU64::new(0),
+            writing_since_ms: AtomicU64::new(0),
+        }
+    }
+
+    fn now_ms(&self) -> u64 {
+        u64::try_from(self.start.elapsed().as_millis())
+            .unwrap_or(u64::MAX)
+            .max(1)
+    }
+
+    fn pong(&self) {
+        self.last_pong_ms.store(self.now_ms(), Ordering::Relaxed);
+    }
+
+    fn pong_age(&self) -> Duration {
+        Duration::from_millis(
+            self.now_ms()
+                .saturating_sub(self.last_pong_ms.load(Ordering::Relaxed)),
+        )
+    }
+
+    fn write_stuck_for(&self) -> Duration {
+        match self.writing_since_ms.load(Ordering::Relaxed) {
+            0 => Duration::ZERO,
+            since => Duration::from_millis(self.now_ms().saturating_sub(since)),
         }
     }
 }
 
-async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
+/// Why the server ends a connection, sent as its close frame.
+type Closing = Option<(u16, &'static str)>;
+
+async fn run(socket: WebSocket, q: WsQuery, ip: IpAddr, app: Arc<App>) {
     let desk = Arc::clone(&app.desk);
     let id = desk.new_session();
     desk.session_open(true);
@@ -108,14 +258,10 @@ async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
         None | Some("observer") => {}
         Some("operator") => {
             let takeover = matches!(q.takeover.as_deref(), Some("1" | "true" | "yes"));
-            match desk.claim(
-                id,
-                q.token.as_deref().unwrap_or(""),
-                takeover,
-                direct_tx.clone(),
-            ) {
+            let token = q.token.as_deref().unwrap_or("");
+            match claim(&app, id, ip, token, takeover, direct_tx.clone()) {
                 Ok(()) => role = RoleName::Operator,
-                Err(e) => first.push(claim_error(e).to_json()),
+                Err(e) => first.push(e.to_json()),
             }
         }
         Some(other) => first.push(
@@ -136,58 +282,130 @@ async fn run(socket: WebSocket, q: WsQuery, app: Arc<App>) {
     ];
     messages.extend(first.into_iter().map(Utf8Bytes::from));
     messages.push(app.latest.borrow().clone());
-    tracing::info!(session = id, ?role, "client connected");
+    tracing::info!(session = id, ?role, %ip, "client connected");
 
     let (sink, stream) = socket.split();
     let states = app.states.subscribe();
-    let writer = tokio::spawn(write_loop(sink, messages, states, direct_rx));
-    read_loop(stream, id, &app, direct_tx).await;
-    writer.abort();
+    let liveness = Arc::new(Liveness::new());
+    let (closing_tx, closing_rx) = watch::channel::<Closing>(None);
+    let writer = tokio::spawn(write_loop(Writer {
+        sink,
+        first: messages,
+        states,
+        direct: direct_rx,
+        closing: closing_rx,
+        liveness: Arc::clone(&liveness),
+        app: Arc::clone(&app),
+        id,
+    }));
+    let why = read_loop(stream, id, ip, &app, direct_tx, &liveness).await;
+    // Whatever ended the connection, it no longer operates: motion stops at once.
     desk.release(id);
+    if let Some(close) = why.close {
+        closing_tx.send_replace(Some(close));
+        // Let the writer send the close frame, briefly.
+        let _ = tokio::time::timeout(Duration::from_secs(1), writer).await;
+    } else {
+        writer.abort();
+    }
     desk.session_open(false);
-    tracing::info!(session = id, "client disconnected");
+    tracing::info!(session = id, reason = why.reason, "client disconnected");
 }
 
-async fn write_loop(
-    mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
+struct Writer {
+    sink: futures_util::stream::SplitSink<WebSocket, Message>,
     first: Vec<Utf8Bytes>,
-    mut states: broadcast::Receiver<Utf8Bytes>,
-    mut direct: mpsc::Receiver<String>,
-) {
-    async fn send(
-        sink: &mut futures_util::stream::SplitSink<WebSocket, Message>,
-        m: Message,
-    ) -> bool {
-        matches!(
-            tokio::time::timeout(WRITE_TIMEOUT, sink.send(m)).await,
+    states: broadcast::Receiver<Utf8Bytes>,
+    direct: mpsc::Receiver<String>,
+    closing: watch::Receiver<Closing>,
+    liveness: Arc<Liveness>,
+    app: Arc<App>,
+    id: u64,
+}
+
+impl Writer {
+    /// Sends one frame within [`WRITE_TIMEOUT`], telling the read side while it is stuck.
+    async fn send(&mut self, m: Message) -> bool {
+        self.liveness
+            .writing_since_ms
+            .store(self.liveness.now_ms(), Ordering::Relaxed);
+        let sent = matches!(
+            tokio::time::timeout(WRITE_TIMEOUT, self.sink.send(m)).await,
             Ok(Ok(()))
-        )
+        );
+        self.liveness.writing_since_ms.store(0, Ordering::Relaxed);
+        sent
     }
-    for m in first {
-        if !send(&mut sink, Message::Text(m)).await {
+}
+
+async fn write_loop(mut w: Writer) {
+    for m in std::mem::take(&mut w.first) {
+        if !w.send(Message::Text(m)).await {
             return;
         }
     }
-    let mut ping = tokio::time::interval(PING_EVERY);
-    ping.tick().await;
+    let mut ping = tokio::time::interval(OPERATOR_PING_EVERY);
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last_ping = Instant::now();
     loop {
         let msg = tokio::select! {
             biased;
-            d = direct.recv() => match d {
+            _ = w.closing.changed() => {
+                let close = *w.closing.borrow();
+                if let Some((code, reason)) = close {
+                    let frame = CloseFrame { code, reason: reason.into() };
+                    let _ = w.send(Message::Close(Some(frame))).await;
+                }
+                return;
+            }
+            d = w.direct.recv() => match d {
                 Some(text) => Message::Text(text.into()),
                 None => return,
             },
-            s = states.recv() => match s {
+            s = w.states.recv() => match s {
                 // The bytes are shared by every client: no copy per connection.
                 Ok(text) => Message::Text(text),
                 Err(broadcast::error::RecvError::Lagged(_)) => continue,
                 Err(broadcast::error::RecvError::Closed) => return,
             },
-            _ = ping.tick() => Message::Ping(Vec::new().into()),
+            _ = ping.tick() => {
+                let every = if w.app.desk.is_operator(w.id) {
+                    OPERATOR_PING_EVERY
+                } else {
+                    PING_EVERY
+                };
+                if last_ping.elapsed() + Duration::from_millis(5) < every {
+                    continue;
+                }
+                last_ping = Instant::now();
+                Message::Ping(Vec::new().into())
+            }
         };
-        if !send(&mut sink, msg).await {
-            let _ = sink.close().await;
+        if !w.send(msg).await {
+            let _ = w.sink.close().await;
             return;
+        }
+    }
+}
+
+/// Why the read loop ended.
+struct Ended {
+    reason: &'static str,
+    close: Closing,
+}
+
+impl Ended {
+    fn quietly(reason: &'static str) -> Ended {
+        Ended {
+            reason,
+            close: None,
+        }
+    }
+
+    fn closing(code: u16, reason: &'static str) -> Ended {
+        Ended {
+            reason,
+            close: Some((code, reason)),
         }
     }
 }
@@ -195,24 +413,31 @@ async fn write_loop(
 async fn read_loop(
     mut stream: futures_util::stream::SplitStream<WebSocket>,
     id: u64,
+    ip: IpAddr,
     app: &Arc<App>,
     direct: mpsc::Sender<String>,
-) {
+    liveness: &Liveness,
+) -> Ended {
     let limit = app.config.max_message_bytes;
-    let mut bucket = Bucket {
-        rate: f64::from(app.config.max_messages_per_s),
-        tokens: f64::from(app.config.max_messages_per_s),
-        at: Instant::now(),
-        warned: None,
-    };
+    let mut bucket = Bucket::new(app.config.max_messages_per_s);
     let reply = |text: String| {
         // A client that does not read its replies loses them, not the server its time.
         let _ = direct.try_send(text);
     };
-    while let Some(frame) = stream.next().await {
+    let mut check = tokio::time::interval(OPERATOR_PING_EVERY);
+    loop {
+        let frame = tokio::select! {
+            f = stream.next() => f,
+            _ = check.tick() => {
+                if let Some(ended) = check_liveness(app, id, liveness, &direct) {
+                    return ended;
+                }
+                continue;
+            }
+        };
         let text = match frame {
-            Ok(Message::Text(t)) => t,
-            Ok(Message::Binary(_)) => {
+            Some(Ok(Message::Text(t))) => t,
+            Some(Ok(Message::Binary(_))) => {
                 if bucket.take() {
                     reply(
                         ProtocolError::new(
@@ -221,14 +446,38 @@ async fn read_loop(
                         )
                         .to_json(),
                     );
+                } else if bucket.flooding() {
+                    return flooded(id, &bucket);
                 }
                 continue;
             }
-            Ok(Message::Close(_)) | Err(_) => break,
-            Ok(Message::Ping(_) | Message::Pong(_)) => continue,
+            Some(Ok(Message::Pong(_))) => {
+                liveness.pong();
+                continue;
+            }
+            // Pings are answered by the transport, but count against the rate like any
+            // message: a ping flood is a flood.
+            Some(Ok(Message::Ping(_))) => {
+                if !bucket.take() && bucket.flooding() {
+                    return flooded(id, &bucket);
+                }
+                continue;
+            }
+            Some(Ok(Message::Close(_))) | None => return Ended::quietly("closed by the client"),
+            Some(Err(e)) => return read_error(e),
         };
+        // Observers send nothing that must get through: the rate limit comes before decoding,
+        // so a flooding observer costs no parsing.
+        let operator = app.desk.is_operator(id);
+        if !operator && !bucket.take() {
+            if bucket.flooding() {
+                return flooded(id, &bucket);
+            }
+            rate_limited(&mut bucket, &reply);
+            continue;
+        }
         if text.len() > limit {
-            if bucket.take() {
+            if !operator || bucket.take() {
                 reply(
                     ProtocolError::new(
                         "too_large",
@@ -242,7 +491,7 @@ async fn read_loop(
         let msg = match ClientMessage::decode(text.as_str()) {
             Ok(m) => m,
             Err(e) => {
-                if bucket.take() {
+                if !operator || bucket.take() {
                     reply(e.to_json());
                 }
                 continue;
@@ -250,35 +499,107 @@ async fn read_loop(
         };
         // Stops (an e-stop, a released deadman) are never rate limited: a burst of other
         // messages must not be able to push a stop out.
-        if !msg.is_stop() && !bucket.take() {
-            let now = Instant::now();
-            if bucket
-                .warned
-                .is_none_or(|w| now.duration_since(w) > Duration::from_secs(1))
-            {
-                bucket.warned = Some(now);
-                reply(
-                    ProtocolError::new(
-                        "rate_limited",
-                        format!(
-                            "more than {} messages per second: messages are being dropped",
-                            bucket.rate
-                        ),
-                    )
-                    .to_json(),
-                );
+        if operator && !msg.is_stop() && !bucket.take() {
+            if bucket.flooding() {
+                return flooded(id, &bucket);
             }
+            rate_limited(&mut bucket, &reply);
             continue;
         }
-        if let Err(e) = handle(msg, id, app, &direct) {
+        if let Err(e) = handle(msg, id, ip, app, &direct) {
             reply(e.to_json());
         }
     }
 }
 
+fn rate_limited(bucket: &mut Bucket, reply: &impl Fn(String)) {
+    let now = Instant::now();
+    if bucket
+        .warned
+        .is_none_or(|w| now.duration_since(w) > Duration::from_secs(1))
+    {
+        bucket.warned = Some(now);
+        reply(
+            ProtocolError::new(
+                "rate_limited",
+                format!(
+                    "more than {} messages per second: messages are being dropped (at twice that \
+                     for {} s the connection is closed)",
+                    bucket.rate,
+                    FLOOD_WINDOW.as_secs()
+                ),
+            )
+            .to_json(),
+        );
+    }
+}
+
+fn flooded(id: u64, bucket: &Bucket) -> Ended {
+    tracing::warn!(
+        session = id,
+        refused = bucket.refused,
+        "closing a connection that floods: more than twice {} messages per second",
+        bucket.rate
+    );
+    Ended::closing(
+        close_code::POLICY,
+        "flooding: more than twice the message rate limit",
+    )
+}
+
+fn read_error(e: axum::Error) -> Ended {
+    use tokio_tungstenite::tungstenite::Error as WsError;
+    let inner = e.into_inner();
+    match inner.downcast_ref::<WsError>() {
+        Some(WsError::Capacity(_)) => {
+            Ended::closing(close_code::SIZE, "frame over the 1 MiB transport limit")
+        }
+        Some(WsError::Protocol(_)) => {
+            Ended::closing(close_code::PROTOCOL, "WebSocket protocol violation")
+        }
+        _ => Ended::quietly("connection error"),
+    }
+}
+
+/// The liveness rules, checked a few times a second.
+fn check_liveness(
+    app: &App,
+    id: u64,
+    liveness: &Liveness,
+    direct: &mpsc::Sender<String>,
+) -> Option<Ended> {
+    let pong_age = liveness.pong_age();
+    let stuck = liveness.write_stuck_for();
+    if app.desk.is_operator(id) && (pong_age > OPERATOR_TIMEOUT || stuck > OPERATOR_TIMEOUT) {
+        app.desk.release(id);
+        tracing::warn!(
+            session = id,
+            pong_ms = pong_age.as_millis() as u64,
+            write_stuck_ms = stuck.as_millis() as u64,
+            "the operator's connection stopped answering: operator role taken away, motion stopped"
+        );
+        let _ = direct.try_send(role_json(
+            RoleName::Observer,
+            RoleReason::Unresponsive,
+            Some(format!(
+                "your connection did not answer for more than {} s: you are an observer now \
+                 and motion stopped (claim the role again)",
+                OPERATOR_TIMEOUT.as_secs_f64()
+            )),
+        ));
+    }
+    (pong_age > PONG_TIMEOUT).then(|| {
+        Ended::closing(
+            close_code::POLICY,
+            "no pong for 10 s: the connection is not alive",
+        )
+    })
+}
+
 fn handle(
     msg: ClientMessage,
     id: u64,
+    ip: IpAddr,
     app: &Arc<App>,
     direct: &mpsc::Sender<String>,
 ) -> Result<(), ProtocolError> {
@@ -310,14 +631,13 @@ fn handle(
             return Ok(());
         }
         ClientMessage::Claim(Claim { token, takeover }) => {
-            desk.claim(id, token, *takeover, direct.clone())
-                .map_err(claim_error)?;
-            let _ = direct.try_send(role_json(RoleName::Operator, RoleReason::Claimed));
+            claim(app, id, ip, token, *takeover, direct.clone())?;
+            let _ = direct.try_send(role_json(RoleName::Operator, RoleReason::Claimed, None));
             return Ok(());
         }
         ClientMessage::Release {} => {
             desk.release(id);
-            let _ = direct.try_send(role_json(RoleName::Observer, RoleReason::Released));
+            let _ = direct.try_send(role_json(RoleName::Observer, RoleReason::Released, None));
             return Ok(());
         }
         ClientMessage::InputSource(choice) => return desk.set_source(id, choice.source),
@@ -366,4 +686,39 @@ fn acknowledge_stop(app: &Arc<App>, n: u64, direct: mpsc::Sender<String>) {
         };
         let _ = direct.try_send(text);
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_client_at_more_than_twice_the_rate_is_flooding() {
+        let mut b = Bucket::new(10);
+        let taken = (0..10).filter(|_| b.take()).count();
+        assert_eq!(taken, 10, "a burst of the rate goes through");
+        for _ in 0..50 {
+            assert!(!b.take());
+        }
+        assert!(
+            !b.flooding(),
+            "50 refused in the window is at most the rate's worth"
+        );
+        b.take();
+        assert!(
+            b.flooding(),
+            "51 refused: more than the rate lets through in 5 s"
+        );
+    }
+
+    #[test]
+    fn liveness_tells_pong_age_and_stuck_writes() {
+        let l = Liveness::new();
+        l.pong();
+        assert!(l.pong_age() < Duration::from_millis(100));
+        assert_eq!(l.write_stuck_for(), Duration::ZERO);
+        l.writing_since_ms.store(1, Ordering::Relaxed);
+        std::thread::sleep(Duration::from_millis(20));
+        assert!(l.write_stuck_for() >= Duration::from_millis(15));
+    }
 }

@@ -34,7 +34,30 @@ impl Server {
 
     /// Starts the binary with these arguments plus a free port and the test token.
     pub fn start_with(args: &[&str]) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        Server::start_limited(args, None)
+    }
+
+    /// As [`Server::start_with`], with the process's open-file limit (soft and hard) set to
+    /// `nofile` when given.
+    pub fn start_limited(args: &[&str], nofile: Option<u64>) -> Server {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_coop-teleop"));
+        if let Some(limit) = nofile {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: setrlimit is async-signal-safe and touches only its argument.
+            unsafe {
+                command.pre_exec(move || {
+                    let lim = libc::rlimit {
+                        rlim_cur: limit,
+                        rlim_max: limit,
+                    };
+                    if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        }
+        let mut child = command
             .args(args)
             .args(["--bind", "127.0.0.1:0", "--operator-token", TOKEN])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -63,6 +86,24 @@ impl Server {
         // Keep draining stdout so the child never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
         Server { child, addr }
+    }
+
+    /// The server's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The server's resident memory, bytes (from /proc).
+    pub fn rss_bytes(&self) -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.pid()))
+            .expect("read /proc/PID/status");
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|kb| kb.parse::<u64>().ok())
+            .map(|kb| kb * 1024)
+            .expect("VmRSS in /proc/PID/status")
     }
 
     pub fn url(&self, path: &str) -> String {
@@ -105,12 +146,30 @@ impl Drop for Server {
 
 /// Plain HTTP GET (status, body) without pulling in an HTTP client.
 pub async fn http_get(server: &Server, path: &str) -> (u16, String) {
+    http_get_with(server, path, &[]).await
+}
+
+/// Plain HTTP GET with extra header lines (`"Origin: …"`); a `Host:` among them replaces the
+/// server's address.
+pub async fn http_get_with(server: &Server, path: &str, headers: &[&str]) -> (u16, String) {
+    let (status, _, body) = http_request(server, path, headers).await;
+    (status, body)
+}
+
+/// Plain HTTP GET: status, the response head, the body.
+pub async fn http_request(server: &Server, path: &str, headers: &[&str]) -> (u16, String, String) {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = TcpStream::connect(&server.addr).await.expect("connect");
-    let req = format!(
-        "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
-        server.addr
-    );
+    let host = if headers
+        .iter()
+        .any(|h| h.to_ascii_lowercase().starts_with("host:"))
+    {
+        String::new()
+    } else {
+        format!("Host: {}\r\n", server.addr)
+    };
+    let extra: String = headers.iter().map(|h| format!("{h}\r\n")).collect();
+    let req = format!("GET {path} HTTP/1.1\r\n{host}{extra}Connection: close\r\n\r\n");
     s.write_all(req.as_bytes()).await.expect("write");
     let mut buf = Vec::new();
     s.read_to_end(&mut buf).await.expect("read");
@@ -129,7 +188,7 @@ pub async fn http_get(server: &Server, path: &str) -> (u16, String) {
     } else {
         body.to_string()
     };
-    (status, body)
+    (status, head.to_string(), body)
 }
 
 fn dechunk(mut body: &str) -> String {
@@ -145,11 +204,14 @@ fn dechunk(mut body: &str) -> String {
     out
 }
 
-/// A WebSocket client reading frames.
+/// A WebSocket client reading frames. A background task reads the socket all the time, as a
+/// browser does (so the server's pings are answered while the test looks elsewhere), and
+/// queues what arrives.
 pub struct Client {
     pub hello: Value,
     sink: Arc<tokio::sync::Mutex<SplitSink<Ws, Message>>>,
-    stream: SplitStream<Ws>,
+    frames: tokio::sync::mpsc::UnboundedReceiver<Result<Value, String>>,
+    reader: tokio::task::JoinHandle<()>,
     /// Frames other than `state` seen while waiting for something else.
     pub others: Vec<Value>,
 }
@@ -159,29 +221,49 @@ pub async fn connect(url: &str) -> Client {
         .await
         .expect("connect in time")
         .expect("websocket handshake");
-    let (sink, mut stream) = ws.split();
-    let hello = read_json(&mut stream).await;
+    let (sink, stream) = ws.split();
+    let (tx, mut frames) = tokio::sync::mpsc::unbounded_channel();
+    let reader = tokio::spawn(read_frames(stream, tx));
+    let hello = read_json(&mut frames).await;
     assert_eq!(hello["type"], "hello", "first frame is hello: {hello}");
     Client {
         hello,
         sink: Arc::new(tokio::sync::Mutex::new(sink)),
-        stream,
+        frames,
+        reader,
         others: Vec::new(),
     }
 }
 
-async fn read_json(stream: &mut SplitStream<Ws>) -> Value {
-    loop {
-        let frame = tokio::time::timeout(Duration::from_secs(10), stream.next())
-            .await
-            .expect("a frame within 10 s")
-            .expect("stream open")
-            .expect("frame ok");
-        match frame {
-            Message::Text(t) => return serde_json::from_str(&t).expect("server sends JSON"),
-            Message::Close(_) => panic!("server closed the connection"),
-            _ => continue,
+async fn read_frames(
+    mut stream: SplitStream<Ws>,
+    tx: tokio::sync::mpsc::UnboundedSender<Result<Value, String>>,
+) {
+    while let Some(frame) = stream.next().await {
+        let item = match frame {
+            Ok(Message::Text(t)) => {
+                serde_json::from_str(&t).map_err(|e| format!("server sent non-JSON: {e}"))
+            }
+            Ok(Message::Close(c)) => Err(format!("server closed the connection: {c:?}")),
+            Ok(_) => continue,
+            Err(e) => Err(format!("frame error: {e}")),
+        };
+        let end = item.is_err();
+        if tx.send(item).is_err() || end {
+            return;
         }
+    }
+    let _ = tx.send(Err("stream ended".into()));
+}
+
+async fn read_json(
+    frames: &mut tokio::sync::mpsc::UnboundedReceiver<Result<Value, String>>,
+) -> Value {
+    match tokio::time::timeout(Duration::from_secs(10), frames.recv()).await {
+        Ok(Some(Ok(v))) => v,
+        Ok(Some(Err(e))) => panic!("{e}"),
+        Ok(None) => panic!("stream open"),
+        Err(_) => panic!("a frame within 10 s"),
     }
 }
 
@@ -212,7 +294,7 @@ impl Client {
 
     /// The next frame of any type.
     pub async fn next(&mut self) -> Value {
-        read_json(&mut self.stream).await
+        read_json(&mut self.frames).await
     }
 
     /// The next `state` frame (other frames are kept in `others`).
@@ -309,9 +391,16 @@ impl Client {
 
     pub async fn close(mut self) {
         let _ = self.sink.lock().await.close().await;
-        while let Ok(Some(_)) =
-            tokio::time::timeout(Duration::from_millis(200), self.stream.next()).await
+        while let Ok(Some(Ok(_))) =
+            tokio::time::timeout(Duration::from_millis(200), self.frames.recv()).await
         {}
+        self.reader.abort();
+    }
+}
+
+impl Drop for Client {
+    fn drop(&mut self) {
+        self.reader.abort();
     }
 }
 
