@@ -32,6 +32,9 @@ pub struct Config {
     /// A gamepad plugged into the server machine (gilrs).
     #[serde(default)]
     pub gamepad: GamepadConfig,
+    /// Recording sessions to MCAP.
+    #[serde(default)]
+    pub record: RecordConfig,
     /// The units of the system, in the order that numbers them (arm and base indices follow it).
     #[serde(default, rename = "unit")]
     pub units: Vec<UnitConfig>,
@@ -283,6 +286,25 @@ impl Default for ServerConfig {
         }
     }
 }
+/// Recording (`[record]`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Where recordings go (relative to the working directory). Default "recordings".
+    pub dir: String,
+    /// Record from the start (as `serve --record DIR` does). Default false.
+    pub on_start: bool,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig {
+            dir: "recordings".into(),
+            on_start: false,
+        }
+    }
+}
+
 /// The embedded simulator (`[simulator]`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -7,7 +7,7 @@
 //! never read the file format; `check-config` and `serve` build the same plan with the same code.
 
 use super::Issues;
-use super::file::{Config, ControlConfig, GamepadConfig, ServerConfig};
+use super::file::{Config, ControlConfig, GamepadConfig, RecordConfig, ServerConfig};
 use super::localisation::{
     FilterConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport, UpAxis,
 };
@@ -36,6 +36,8 @@ pub struct Plan {
     pub server: ServerConfig,
     /// The server machine's gamepad (`[gamepad]`).
     pub gamepad: GamepadConfig,
+    /// Recording (`[record]`).
+    pub record: RecordConfig,
     /// Which back ends to start, with their settings.
     pub backends: BackendPlan,
 }
@@ -345,6 +347,7 @@ pub(super) fn build(config: &Config, file: &Path) -> Plan {
         filter: config.localisation.filter.clone(),
         server: config.server.clone(),
         gamepad: config.gamepad.clone(),
+        record: config.record.clone(),
         backends: BackendPlan {
             simulator,
             robots,

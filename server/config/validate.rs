@@ -379,6 +379,11 @@ fn server(config: &Config, c: &mut Checks) {
         "must be at least 10",
     );
     c.check(
+        &["record", "dir"],
+        !config.record.dir.trim().is_empty(),
+        "must name a directory",
+    );
+    c.check(
         &["server", "max_connections"],
         (8..=65536).contains(&s.max_connections),
         "must be 8 to 65536 connections",

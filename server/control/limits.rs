@@ -56,6 +56,21 @@ impl LimitKind {
         LimitKind::FollowerSideways,
     ];
 
+    /// The kind's name in words ("base accel", "follower speed", …).
+    pub fn words(self) -> &'static str {
+        match self {
+            LimitKind::Reach => "reach",
+            LimitKind::Speed => "speed",
+            LimitKind::AngularSpeed => "angular speed",
+            LimitKind::BaseVelocity => "base velocity",
+            LimitKind::BaseAccel => "base accel",
+            LimitKind::FollowerSpeed => "follower speed",
+            LimitKind::FollowerAccel => "follower accel",
+            LimitKind::ArmLag => "arm lag",
+            LimitKind::FollowerSideways => "follower sideways",
+        }
+    }
+
     /// The unit of the margin: "m", "m/s", "rad/s" or "fraction" (of the limit).
     pub fn unit(self) -> &'static str {
         match self {

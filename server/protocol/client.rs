@@ -44,6 +44,16 @@ pub enum ClientMessage {
     Options(Options),
     /// Which device drives.
     InputSource(InputSourceChoice),
+    /// Start or stop recording the session (to `[record] dir`).
+    Record(RecordChoice),
+}
+
+/// `record`: start (`on: true`) or stop recording.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RecordChoice {
+    /// Record from now on, or stop.
+    pub on: bool,
 }
 
 /// `command`: the operator's high-level command.
@@ -154,6 +164,7 @@ impl ClientMessage {
             ClientMessage::Release {} => "release",
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
+            ClientMessage::Record(_) => "record",
         }
     }
 
@@ -190,7 +201,8 @@ impl ClientMessage {
             | ClientMessage::Ping(_)
             | ClientMessage::Claim(_)
             | ClientMessage::Release {}
-            | ClientMessage::InputSource(_) => None,
+            | ClientMessage::InputSource(_)
+            | ClientMessage::Record(_) => None,
         }
     }
 

@@ -9,6 +9,7 @@
 //! types (field for field, both ways); `GET /api/schema` serves their JSON Schema.
 
 pub mod client;
+pub mod event;
 pub mod hello;
 pub mod state;
 
@@ -43,6 +44,8 @@ pub enum ServerMessage<'a> {
     Error(ErrorMessage),
     /// A request was carried out (an `estop`: once the loop has latched it).
     Ack(Ack),
+    /// Something happened (the event log).
+    Event(event::Event),
 }
 
 impl ServerMessage<'_> {
@@ -199,6 +202,7 @@ pub fn schema() -> serde_json::Value {
         "http": {
             "/healthz": schemars::schema_for!(Health<'static>),
             "/api/modes": schemars::schema_for!(ModesJson),
+            "/api/events": schemars::schema_for!(event::Events),
         },
     })
 }

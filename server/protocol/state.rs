@@ -59,6 +59,8 @@ pub struct State<'a> {
     /// Loop timing.
     #[serde(rename = "loop")]
     pub stats: &'a LoopStats,
+    /// The recording.
+    pub record: RecordState,
 }
 
 /// The mode.
@@ -292,6 +294,20 @@ pub struct MotionInfo {
     pub active: bool,
     /// Tick at which `active` last changed.
     pub changed_tick: u64,
+}
+
+/// The session's recording (`serve --record DIR`, `[record]`, or the `record` message).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, JsonSchema)]
+pub struct RecordState {
+    /// Recording now.
+    pub active: bool,
+    /// The file being written (or last written), if any.
+    pub file: Option<String>,
+    /// Messages written to it.
+    pub messages: u64,
+    /// Ticks that could not be recorded because the writer fell behind (the loop never waits
+    /// for it).
+    pub dropped: u64,
 }
 
 /// Control-loop timing.

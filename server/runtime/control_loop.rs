@@ -7,6 +7,7 @@
 //! bunched. [`LoopHandle::stop`] makes it send zero velocity to every base and exit.
 
 use super::desk::{Desk, Request};
+use super::journal::JournalSender;
 use super::snapshot::{LoopStats, MotionInfo, Snapshot};
 use crate::backend::Clock;
 pub(crate) use crate::backend::{Backends, TickRecord};
@@ -61,6 +62,8 @@ pub(crate) struct LoopParts {
     pub rate_hz: f64,
     /// Where snapshots go.
     pub snapshots: watch::Sender<Arc<Snapshot>>,
+    /// Every snapshot also goes to the journal (never waiting for it).
+    pub journal: JournalSender,
 }
 
 /// Starts the loop thread.
@@ -85,6 +88,7 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
         clock,
         rate_hz,
         snapshots,
+        journal,
     } = parts;
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -96,6 +100,7 @@ fn run(parts: LoopParts, stop: &AtomicBool) {
             clock,
             rate_hz,
             &snapshots,
+            &journal,
             stop,
         )
     }));
@@ -137,6 +142,7 @@ fn ticks(
     clock: Clock,
     rate_hz: f64,
     snapshots: &watch::Sender<Arc<Snapshot>>,
+    journal: &JournalSender,
     stop: &AtomicBool,
 ) {
     let m = controller.system().m();
@@ -226,7 +232,9 @@ fn ticks(
             stops_applied,
             output: out,
         };
-        snapshots.send_replace(Arc::new(snapshot));
+        let snapshot = Arc::new(snapshot);
+        journal.offer(&snapshot);
+        snapshots.send_replace(snapshot);
 
         next += period;
         let after = Instant::now();

@@ -9,6 +9,7 @@
 mod backends;
 pub(crate) mod control_loop;
 pub(crate) mod desk;
+pub(crate) mod journal;
 pub(crate) mod snapshot;
 mod timing;
 
@@ -21,11 +22,13 @@ use crate::web::tls::Tls;
 pub use crate::web::tls::TlsSource;
 use anyhow::Context;
 use desk::Desk;
+use journal::Journal;
 use rand::Rng;
 use snapshot::Snapshot;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::{oneshot, watch};
 
 /// The config the console runs when none is given.
@@ -54,6 +57,9 @@ pub struct ServeArgs {
     /// The PEM private key of `--tls-cert`.
     #[arg(long, requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// Record the session to MCAP from the start, into this directory (see `[record]`).
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
     /// `--tls self-signed`: serve HTTPS/WSS with a certificate made at start for this
     /// machine's names and addresses; its SHA-256 fingerprint is printed to check against
     /// the browser's warning.
@@ -83,6 +89,22 @@ pub struct Console {
     server: Option<tokio::task::JoinHandle<()>>,
     control: Option<control_loop::LoopHandle>,
     gamepad: Option<crate::gamepad::GamepadHandle>,
+    journal: Arc<Journal>,
+}
+
+/// How to start a console besides its plan.
+#[derive(Clone, Debug)]
+pub struct Launch {
+    /// Address to listen on.
+    pub bind: String,
+    /// The operator token.
+    pub token: String,
+    /// Serve HTTPS/WSS.
+    pub tls: Option<TlsSource>,
+    /// The config file's text (attached to recordings).
+    pub config_text: String,
+    /// Record from the start into this directory.
+    pub record: Option<PathBuf>,
 }
 
 /// Loads a config file, or the built-in paper simulation for the default path when the file is
@@ -109,12 +131,15 @@ pub fn random_token() -> String {
 
 impl Console {
     /// Starts everything on the current tokio runtime.
-    pub async fn start(
-        plan: Plan,
-        bind: &str,
-        token: String,
-        tls: Option<&TlsSource>,
-    ) -> anyhow::Result<Console> {
+    pub async fn start(plan: Plan, launch: Launch) -> anyhow::Result<Console> {
+        let Launch {
+            bind,
+            token,
+            tls,
+            config_text,
+            record,
+        } = launch;
+        let (bind, tls) = (bind.as_str(), tls.as_ref());
         if token.len() < MIN_TOKEN_LEN
             || token.len() > 256
             || !token.chars().all(|c| c.is_ascii_graphic())
@@ -134,6 +159,20 @@ impl Console {
         let desk = Arc::new(desk);
         let initial = initial_snapshot(&system, &plan);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(initial));
+        let (journal, journal_tx) = Journal::start(
+            Arc::clone(&system),
+            Arc::clone(&desk),
+            plan.control.rate_hz,
+            config_text,
+            PathBuf::from(&plan.record.dir),
+        )
+        .context("cannot start the journal thread")?;
+        let journal = Arc::new(journal);
+        match record {
+            Some(dir) => journal.record(true, Some(&dir)),
+            None if plan.record.on_start => journal.record(true, None),
+            None => {}
+        }
         let control = control_loop::spawn(control_loop::LoopParts {
             controller,
             backends,
@@ -142,6 +181,7 @@ impl Console {
             clock,
             rate_hz: plan.control.rate_hz,
             snapshots: snap_tx,
+            journal: journal_tx,
         })
         .context("cannot start the control loop thread")?;
         let tls = tls.map(Tls::new).transpose()?;
@@ -160,6 +200,7 @@ impl Console {
             desk,
             clock,
             snap_rx,
+            Arc::clone(&journal),
             crate::web::Serving {
                 tls: tls.is_some(),
                 connections: Arc::clone(&registry),
@@ -181,6 +222,7 @@ impl Console {
             server: Some(server),
             control: Some(control),
             gamepad,
+            journal,
         })
     }
 
@@ -197,6 +239,9 @@ impl Console {
         if let Some(c) = self.control.take() {
             let _ = tokio::task::spawn_blocking(move || c.stop()).await;
         }
+        // The loop is gone, so is the journal's input: it finishes the recording's file.
+        let journal = Arc::clone(&self.journal);
+        let _ = tokio::task::spawn_blocking(move || journal.join(Duration::from_secs(5))).await;
     }
 }
 
@@ -358,7 +403,19 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             plan.system.n(),
             plan.system.m()
         );
-        let console = Console::start(plan, &bind, token, tls.as_ref()).await?;
+        let config_text = match args.config.as_deref() {
+            Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+            None => std::fs::read_to_string(DEFAULT_CONFIG)
+                .unwrap_or_else(|_| BUILTIN_CONFIG.to_string()),
+        };
+        let launch = Launch {
+            bind,
+            token,
+            tls,
+            config_text,
+            record: args.record,
+        };
+        let console = Console::start(plan, launch).await?;
         let addr = console.addr;
         let scheme = if console.fingerprint.is_some() {
             "https"

@@ -11,7 +11,7 @@ use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
 use crate::modes::describe;
 use crate::protocol::state::{
     ArmState, BaseState, Clients, FormationError, FreezeCode, FreezeState, LimitState, ModeState,
-    ObjectAxes, ObjectState, Pose, Robot, Safety, State, StrainSource,
+    ObjectAxes, ObjectState, Pose, RecordState, Robot, Safety, State, StrainSource,
 };
 pub(crate) use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
 use crate::sets::ArmSet;
@@ -49,7 +49,8 @@ pub(crate) struct Snapshot {
     pub stops_applied: u64,
 }
 
-fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
+/// A freeze as the state (and the event log) tells it.
+pub(crate) fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
     match *f {
         Freeze::StaleLocalisation(b) => FreezeState {
             code: FreezeCode::StaleLocalisation,
@@ -113,7 +114,13 @@ fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
 
 impl Snapshot {
     /// The `state` message, with broadcast sequence number `seq` and `observers` connected.
-    pub(crate) fn state<'a>(&'a self, system: &'a System, seq: u64, observers: usize) -> State<'a> {
+    pub(crate) fn state<'a>(
+        &'a self,
+        system: &'a System,
+        seq: u64,
+        observers: usize,
+        record: RecordState,
+    ) -> State<'a> {
         let out = &self.output;
         let info = describe(system, &out.mode);
         let arms_of = |arms: ArmSet| {
@@ -235,6 +242,7 @@ impl Snapshot {
                 rotation_axes: self.object_axes.1,
             },
             stats: &self.stats,
+            record,
         }
     }
 }

@@ -19,6 +19,7 @@ use crate::backend::Clock;
 use crate::config::Plan;
 use crate::protocol::{ConsoleInfo, Health, ServerMessage};
 use crate::runtime::desk::Desk;
+use crate::runtime::journal::Journal;
 use crate::runtime::snapshot::Snapshot;
 use crate::system::System;
 use axum::Router;
@@ -55,6 +56,8 @@ pub(crate) struct App {
     pub snapshots: watch::Receiver<Arc<Snapshot>>,
     /// How the console is served (TLS, the open connections).
     pub serving: Serving,
+    /// The event log and the recording.
+    pub journal: Arc<Journal>,
     /// The hosts and origins it answers to.
     allowed: guard::Allowed,
     /// Wrong operator tokens per address.
@@ -81,13 +84,14 @@ pub(crate) fn app(
     desk: Arc<Desk>,
     clock: Clock,
     snapshots: watch::Receiver<Arc<Snapshot>>,
+    journal: Arc<Journal>,
     serving: Serving,
 ) -> Arc<App> {
     let info = ConsoleInfo::new(plan);
     let modes = serde_json::to_string(&info.modes).unwrap_or_else(|_| "null".into());
     let schema = crate::protocol::schema().to_string();
     let (states, _) = broadcast::channel(plan.server.client_queue);
-    let first = state_text(&snapshots.borrow(), &system, 0, desk.observers());
+    let first = state_text(&snapshots.borrow(), &system, 0, desk.observers(), &journal);
     let (latest_tx, latest) = watch::channel(first);
     let app = Arc::new(App {
         system,
@@ -101,6 +105,7 @@ pub(crate) fn app(
         states,
         snapshots,
         serving,
+        journal,
         allowed: guard::Allowed::new(&plan.server.allowed_hosts, &plan.server.allowed_origins),
         failures: guard::Failures::default(),
         csp: HeaderValue::from_str(&guard::content_security_policy(
@@ -113,8 +118,14 @@ pub(crate) fn app(
 }
 
 /// The `state` message of `snapshot`, serialised.
-fn state_text(snapshot: &Snapshot, system: &System, seq: u64, observers: usize) -> Utf8Bytes {
-    ServerMessage::State(snapshot.state(system, seq, observers))
+fn state_text(
+    snapshot: &Snapshot,
+    system: &System,
+    seq: u64,
+    observers: usize,
+    journal: &Journal,
+) -> Utf8Bytes {
+    ServerMessage::State(snapshot.state(system, seq, observers, journal.shared.record_state()))
         .to_json()
         .into()
 }
@@ -128,7 +139,13 @@ async fn broadcast_states(app: Arc<App>, latest: watch::Sender<Utf8Bytes>) {
         interval.tick().await;
         seq += 1;
         let snapshot = Arc::clone(&app.snapshots.borrow());
-        let text = state_text(&snapshot, &app.system, seq, app.desk.observers());
+        let text = state_text(
+            &snapshot,
+            &app.system,
+            seq,
+            app.desk.observers(),
+            &app.journal,
+        );
         // Cloning `Utf8Bytes` shares the buffer: serialised once, sent to every client.
         latest.send_replace(text.clone());
         // No receivers is fine: nobody is connected.
@@ -143,6 +160,7 @@ pub(crate) fn router(app: Arc<App>) -> Router {
         .route("/api/state", get(api_state))
         .route("/api/modes", get(api_modes))
         .route("/api/schema", get(api_schema))
+        .route("/api/events", get(api_events))
         .route("/ws", get(session::upgrade))
         .route("/", get(assets::index))
         .route("/{*path}", get(assets::file))
@@ -231,6 +249,16 @@ async fn api_state(State(app): State<Arc<App>>) -> Response {
 
 async fn api_modes(State(app): State<Arc<App>>) -> Response {
     json_response(StatusCode::OK, app.modes.clone())
+}
+
+async fn api_events(State(app): State<Arc<App>>) -> Response {
+    let body = crate::protocol::event::Events {
+        events: app.journal.shared.events(),
+    };
+    json_response(
+        StatusCode::OK,
+        serde_json::to_string(&body).unwrap_or_else(|_| "{}".into()),
+    )
 }
 
 async fn api_schema(State(app): State<Arc<App>>) -> Response {

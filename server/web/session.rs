@@ -292,6 +292,7 @@ async fn run(socket: WebSocket, q: WsQuery, ip: IpAddr, app: Arc<App>) {
         sink,
         first: messages,
         states,
+        events: app.journal.shared.live.subscribe(),
         direct: direct_rx,
         closing: closing_rx,
         liveness: Arc::clone(&liveness),
@@ -316,6 +317,7 @@ struct Writer {
     sink: futures_util::stream::SplitSink<WebSocket, Message>,
     first: Vec<Utf8Bytes>,
     states: broadcast::Receiver<Utf8Bytes>,
+    events: broadcast::Receiver<Arc<crate::protocol::event::Event>>,
     direct: mpsc::Receiver<String>,
     closing: watch::Receiver<Closing>,
     liveness: Arc<Liveness>,
@@ -361,6 +363,11 @@ async fn write_loop(mut w: Writer) {
             d = w.direct.recv() => match d {
                 Some(text) => Message::Text(text.into()),
                 None => return,
+            },
+            e = w.events.recv() => match e {
+                Ok(event) => Message::Text(ServerMessage::Event((*event).clone()).to_json().into()),
+                Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                Err(broadcast::error::RecvError::Closed) => return,
             },
             s = w.states.recv() => match s {
                 // The bytes are shared by every client: no copy per connection.
@@ -641,6 +648,10 @@ fn handle(
             return Ok(());
         }
         ClientMessage::InputSource(choice) => return desk.set_source(id, choice.source),
+        ClientMessage::Record(choice) => {
+            app.journal.record(choice.on, None);
+            return Ok(());
+        }
         _ => {}
     }
     let Some(event) = msg.request() else {

@@ -1,0 +1,77 @@
+//! `event`: one entry of the console's event log — mode and target changes, deadman, e-stop and
+//! reset, the watchdog, freezes and their reasons, limits starting and stopping to act, links
+//! going up and down, operator changes, strain warnings, recordings. Streamed to every client
+//! as it happens, kept for `GET /api/events`, and recorded.
+
+use schemars::JsonSchema;
+use serde::Serialize;
+
+/// One event.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct Event {
+    /// The control tick it happened on.
+    pub tick: u64,
+    /// Controller time, seconds.
+    pub time: f64,
+    /// What happened.
+    pub kind: EventKind,
+    /// How much it matters.
+    pub level: EventLevel,
+    /// The parts concerned (arm and base ids), if any.
+    pub parts: Vec<String>,
+    /// A sentence for people.
+    pub message: String,
+}
+
+/// What happened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The mode (group or targets) changed.
+    Mode,
+    /// The deadman was pressed or released.
+    Deadman,
+    /// The e-stop latched.
+    Estop,
+    /// The e-stop was cleared.
+    Reset,
+    /// The watchdog tripped or recovered.
+    Watchdog,
+    /// Cooperative motion froze (the message says why).
+    Freeze,
+    /// A freeze ended.
+    Unfreeze,
+    /// A limit started to act.
+    Limit,
+    /// A limit stopped acting.
+    LimitEnd,
+    /// A robot or localisation link came up.
+    LinkUp,
+    /// A robot or localisation link went down.
+    LinkDown,
+    /// The operator connected, left or changed.
+    Operator,
+    /// The measured grasp strain changed level.
+    Strain,
+    /// A recording started or stopped.
+    Recording,
+}
+
+/// How much an event matters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EventLevel {
+    /// For the record.
+    Info,
+    /// Worth a look.
+    Warning,
+    /// Motion stopped or cannot happen.
+    Error,
+}
+
+/// `GET /api/events`: the most recent events, oldest first.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct Events {
+    /// At most the last 500.
+    pub events: Vec<Event>,
+}

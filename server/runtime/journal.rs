@@ -1,0 +1,1000 @@
+//! The journal: a thread that sees every tick's snapshot, after the loop and never in its way.
+//! It keeps the event log (what changed between two ticks, in words: [`Event`]), streams the
+//! events to clients, and — while recording — writes every tick to an MCAP file.
+//!
+//! Lifecycle: [`Journal::start`] spawns the thread; the loop hands it each snapshot with
+//! [`JournalSender::offer`], which never blocks (a full queue drops the tick and counts it);
+//! [`Journal::record`] starts or stops a recording; dropping every sender ends the thread,
+//! which finishes the file (its summary and index) first.
+//!
+//! The MCAP file (zstd-compressed chunks of at most [`CHUNK_BYTES`], so a SIGKILL loses at most
+//! the chunk being filled, about a third of a second at 250 Hz): `/coop/state` (every tick, the
+//! `state` message, JSON with its JSON Schema), `/tf` (`foxglove.FrameTransforms`: world → base,
+//! base → mount or world → mount, mount → EE, world → object), `/scene`
+//! (`foxglove.SceneUpdate`, 30 Hz: the bases as boxes, the object as a sphere, the EEs and
+//! their targets as small spheres), `/events` (`foxglove.Log`), and the config as an
+//! attachment. The Foxglove app opens it and shows the robots in 3D and plots any field.
+
+use super::desk::Desk;
+use super::snapshot::{Snapshot, freeze_state};
+use crate::control::StrainLevel;
+use crate::geometry::Iso;
+use crate::modes::{Mode, describe};
+use crate::protocol::ServerMessage;
+use crate::protocol::event::{Event, EventKind, EventLevel};
+use crate::protocol::state::{FreezeCode, RecordState};
+use crate::system::{Part, System};
+use schemars::JsonSchema;
+use serde::Serialize;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+use tokio::sync::broadcast;
+
+/// Events kept for `GET /api/events`.
+pub(crate) const KEPT_EVENTS: usize = 500;
+/// Uncompressed bytes per MCAP chunk.
+pub(crate) const CHUNK_BYTES: u64 = 256 * 1024;
+/// The scene is written at most this often, Hz.
+const SCENE_HZ: f64 = 30.0;
+
+/// What the journal shares with the rest of the console.
+#[derive(Debug)]
+pub(crate) struct JournalShared {
+    dropped: AtomicU64,
+    written: AtomicU64,
+    file: Mutex<Option<(bool, String)>>,
+    events: Mutex<VecDeque<Event>>,
+    /// Every event as it happens.
+    pub(crate) live: broadcast::Sender<Arc<Event>>,
+}
+
+impl JournalShared {
+    /// The recording, for the state.
+    pub(crate) fn record_state(&self) -> RecordState {
+        let file = self
+            .file
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone();
+        RecordState {
+            active: file.as_ref().is_some_and(|(on, _)| *on),
+            file: file.map(|(_, f)| f),
+            messages: self.written.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+        }
+    }
+
+    /// The kept events, oldest first.
+    pub(crate) fn events(&self) -> Vec<Event> {
+        self.events
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .iter()
+            .cloned()
+            .collect()
+    }
+}
+
+/// The loop's end: hands snapshots over without waiting.
+#[derive(Clone, Debug)]
+pub(crate) struct JournalSender {
+    tx: SyncSender<Arc<Snapshot>>,
+    shared: Arc<JournalShared>,
+}
+
+impl JournalSender {
+    /// Hands a tick over; when the journal is behind, the tick is dropped and counted.
+    pub(crate) fn offer(&self, snapshot: &Arc<Snapshot>) {
+        match self.tx.try_send(Arc::clone(snapshot)) {
+            Ok(()) | Err(TrySendError::Disconnected(_)) => {}
+            Err(TrySendError::Full(_)) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// Asks the journal to start recording into a directory, or to stop.
+#[derive(Debug)]
+enum Control {
+    Start(PathBuf),
+    Stop,
+}
+
+/// The journal's handle.
+#[derive(Debug)]
+pub(crate) struct Journal {
+    /// Shared state.
+    pub(crate) shared: Arc<JournalShared>,
+    control: Mutex<std::sync::mpsc::Sender<Control>>,
+    /// Where `record` without a directory goes.
+    default_dir: PathBuf,
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+impl Journal {
+    /// Starts the journal thread for `system` at `rate_hz`; `config_text` is attached to every
+    /// recording. Returns the handle and the loop's sender.
+    pub(crate) fn start(
+        system: Arc<System>,
+        desk: Arc<Desk>,
+        rate_hz: f64,
+        config_text: String,
+        default_dir: PathBuf,
+    ) -> std::io::Result<(Journal, JournalSender)> {
+        let capacity = ((rate_hz * 2.0) as usize).max(64);
+        let (tx, rx) = std::sync::mpsc::sync_channel(capacity);
+        let (control_tx, control_rx) = std::sync::mpsc::channel();
+        let (live, _) = broadcast::channel(256);
+        let shared = Arc::new(JournalShared {
+            dropped: AtomicU64::new(0),
+            written: AtomicU64::new(0),
+            file: Mutex::new(None),
+            events: Mutex::new(VecDeque::with_capacity(KEPT_EVENTS)),
+            live,
+        });
+        let worker = Worker {
+            system,
+            desk,
+            shared: Arc::clone(&shared),
+            config_text,
+            previous: None,
+            recorder: None,
+        };
+        let thread = std::thread::Builder::new()
+            .name("journal".into())
+            .spawn(move || worker.run(rx, control_rx))?;
+        Ok((
+            Journal {
+                shared: Arc::clone(&shared),
+                control: Mutex::new(control_tx),
+                default_dir,
+                thread: Mutex::new(Some(thread)),
+            },
+            JournalSender { tx, shared },
+        ))
+    }
+
+    /// Starts recording into `dir` (the default directory when `None`), or stops.
+    pub(crate) fn record(&self, on: bool, dir: Option<&Path>) {
+        let c = if on {
+            Control::Start(dir.unwrap_or(&self.default_dir).to_path_buf())
+        } else {
+            Control::Stop
+        };
+        let _ = self
+            .control
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .send(c);
+    }
+
+    /// Waits for the thread to finish (once every sender is gone), up to `limit`.
+    pub(crate) fn join(&self, limit: Duration) {
+        self.record(false, None);
+        let handle = self
+            .thread
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Some(h) = handle {
+            let deadline = std::time::Instant::now() + limit;
+            while !h.is_finished() && std::time::Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if h.is_finished() {
+                let _ = h.join();
+            }
+        }
+    }
+}
+
+struct Worker {
+    system: Arc<System>,
+    desk: Arc<Desk>,
+    shared: Arc<JournalShared>,
+    config_text: String,
+    previous: Option<Digest>,
+    recorder: Option<Recorder>,
+}
+
+impl Worker {
+    fn run(mut self, rx: Receiver<Arc<Snapshot>>, control: Receiver<Control>) {
+        loop {
+            while let Ok(c) = control.try_recv() {
+                self.control(c);
+            }
+            match rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(snapshot) => self.tick(&snapshot),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        }
+        self.stop_recording(None);
+    }
+
+    fn control(&mut self, c: Control) {
+        match c {
+            Control::Start(dir) => {
+                if self.recorder.is_some() {
+                    return;
+                }
+                match Recorder::create(&dir, &self.config_text) {
+                    Ok(r) => {
+                        let file = r.path.display().to_string();
+                        tracing::info!("recording to {file}");
+                        *self
+                            .shared
+                            .file
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner) = Some((true, file.clone()));
+                        self.shared.written.store(0, Ordering::Relaxed);
+                        self.recorder = Some(r);
+                        self.note(Event {
+                            tick: 0,
+                            time: 0.0,
+                            kind: EventKind::Recording,
+                            level: EventLevel::Info,
+                            parts: vec![],
+                            message: format!("recording to {file}"),
+                        });
+                    }
+                    Err(e) => {
+                        tracing::error!("cannot record into {}: {e}", dir.display());
+                        self.note(Event {
+                            tick: 0,
+                            time: 0.0,
+                            kind: EventKind::Recording,
+                            level: EventLevel::Error,
+                            parts: vec![],
+                            message: format!("cannot record into {}: {e}", dir.display()),
+                        });
+                    }
+                }
+            }
+            Control::Stop => self.stop_recording(None),
+        }
+    }
+
+    fn stop_recording(&mut self, at: Option<(u64, f64)>) {
+        let Some(r) = self.recorder.take() else {
+            return;
+        };
+        let file = r.path.display().to_string();
+        match r.finish() {
+            Ok(()) => tracing::info!("recording finished: {file}"),
+            Err(e) => tracing::error!("recording {file} could not be finished: {e}"),
+        }
+        if let Some((_, f)) = self
+            .shared
+            .file
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .as_mut()
+        {
+            *f = file.clone();
+        }
+        if let Some(state) = self
+            .shared
+            .file
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .as_mut()
+        {
+            state.0 = false;
+        }
+        let (tick, time) = at.unwrap_or_default();
+        self.note(Event {
+            tick,
+            time,
+            kind: EventKind::Recording,
+            level: EventLevel::Info,
+            parts: vec![],
+            message: format!("recording stopped: {file}"),
+        });
+    }
+
+    fn note(&mut self, event: Event) {
+        let mut kept = self
+            .shared
+            .events
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        if kept.len() >= KEPT_EVENTS {
+            kept.pop_front();
+        }
+        kept.push_back(event.clone());
+        drop(kept);
+        if let Some(r) = self.recorder.as_mut()
+            && let Err(e) = r.event(&event)
+        {
+            tracing::warn!("cannot record an event: {e}");
+        }
+        let _ = self.shared.live.send(Arc::new(event));
+    }
+
+    fn tick(&mut self, s: &Snapshot) {
+        let digest = Digest::of(&self.system, s);
+        if let Some(previous) = self.previous.take() {
+            for e in changes(&self.system, &previous, &digest, s) {
+                self.note(e);
+            }
+        }
+        self.previous = Some(digest);
+        if let Some(r) = self.recorder.as_mut() {
+            let state = ServerMessage::State(s.state(
+                &self.system,
+                s.output.tick,
+                self.desk.observers(),
+                self.shared.record_state(),
+            ))
+            .to_json();
+            match r.tick(&self.system, s, &state) {
+                Ok(n) => {
+                    self.shared.written.fetch_add(n, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    tracing::error!("recording failed, stopping it: {e}");
+                    self.stop_recording(Some((s.output.tick, s.output.time)));
+                }
+            }
+        }
+    }
+}
+
+/// What the event log compares from tick to tick.
+#[derive(Clone, Debug, PartialEq)]
+struct Digest {
+    mode: Mode,
+    deadman: bool,
+    estop: bool,
+    watchdog: bool,
+    freezes: Vec<(FreezeCode, Vec<String>)>,
+    limits: Vec<(Part, crate::control::limits::LimitKind)>,
+    base_up: Vec<bool>,
+    arm_up: Vec<bool>,
+    localisation_up: bool,
+    operator: Option<u64>,
+    strain: StrainLevel,
+}
+
+impl Digest {
+    fn of(system: &System, s: &Snapshot) -> Digest {
+        let out = &s.output;
+        let mut limits: Vec<_> = out.limits.iter().map(|l| (l.part, l.kind)).collect();
+        limits.sort_by_key(|(p, k)| (*p, *k as u8));
+        limits.dedup();
+        Digest {
+            mode: out.mode,
+            deadman: out.safety.deadman,
+            estop: out.safety.estop,
+            watchdog: out.safety.watchdog,
+            freezes: out
+                .freeze
+                .iter()
+                .map(|f| {
+                    let f = freeze_state(system, f);
+                    (f.code, f.parts)
+                })
+                .collect(),
+            limits,
+            base_up: s.base_links.iter().map(|l| l.up).collect(),
+            arm_up: s.arm_links.iter().map(|l| l.up).collect(),
+            localisation_up: s.localisation.up,
+            operator: s.operator.session.filter(|_| s.operator.connected),
+            strain: out
+                .object
+                .as_ref()
+                .map(|o| o.strain_level)
+                .unwrap_or_default(),
+        }
+    }
+}
+
+/// The events between two ticks.
+fn changes(system: &System, a: &Digest, b: &Digest, s: &Snapshot) -> Vec<Event> {
+    let (tick, time) = (s.output.tick, s.output.time);
+    let mut out = Vec::new();
+    let mut push = |kind, level, parts: Vec<String>, message: String| {
+        out.push(Event {
+            tick,
+            time,
+            kind,
+            level,
+            parts,
+            message,
+        });
+    };
+    if a.mode != b.mode {
+        let info = describe(system, &b.mode);
+        push(
+            EventKind::Mode,
+            EventLevel::Info,
+            info.targets.clone(),
+            format!(
+                "group {} ({}) on {}",
+                info.group,
+                info.name,
+                info.targets.join(", ")
+            ),
+        );
+    }
+    if a.deadman != b.deadman {
+        let what = if b.deadman { "pressed" } else { "released" };
+        push(
+            EventKind::Deadman,
+            EventLevel::Info,
+            vec![],
+            format!("deadman {what}"),
+        );
+    }
+    if a.estop != b.estop {
+        if b.estop {
+            push(
+                EventKind::Estop,
+                EventLevel::Error,
+                vec![],
+                "e-stop latched: every motion stopped".into(),
+            );
+        } else {
+            push(
+                EventKind::Reset,
+                EventLevel::Info,
+                vec![],
+                "e-stop cleared (release the deadman once to move)".into(),
+            );
+        }
+    }
+    if a.watchdog != b.watchdog && b.operator.is_some() {
+        let (level, text) = if b.watchdog {
+            (
+                EventLevel::Warning,
+                "watchdog tripped: the operator's commands are late",
+            )
+        } else {
+            (EventLevel::Info, "commands fresh again")
+        };
+        push(EventKind::Watchdog, level, vec![], text.into());
+    }
+    let now: Vec<_> = s
+        .output
+        .freeze
+        .iter()
+        .map(|f| freeze_state(system, f))
+        .collect();
+    let before_codes: Vec<FreezeCode> = a.freezes.iter().map(|(c, _)| *c).collect();
+    let now_codes: Vec<FreezeCode> = now.iter().map(|f| f.code).collect();
+    if before_codes != now_codes {
+        for f in now.iter().filter(|f| !before_codes.contains(&f.code)) {
+            push(
+                EventKind::Freeze,
+                EventLevel::Error,
+                f.parts.clone(),
+                f.message.clone(),
+            );
+        }
+        for (code, parts) in a.freezes.iter().filter(|(c, _)| !now_codes.contains(c)) {
+            push(
+                EventKind::Unfreeze,
+                EventLevel::Info,
+                parts.clone(),
+                format!("no longer frozen ({code:?})"),
+            );
+        }
+    }
+    for (part, kind) in b.limits.iter().filter(|l| !a.limits.contains(l)) {
+        let id = system.part_id(*part).to_string();
+        push(
+            EventKind::Limit,
+            EventLevel::Warning,
+            vec![id.clone()],
+            format!("{id}: {} limit acting", kind.words()),
+        );
+    }
+    for (part, kind) in a.limits.iter().filter(|l| !b.limits.contains(l)) {
+        let id = system.part_id(*part).to_string();
+        push(
+            EventKind::LimitEnd,
+            EventLevel::Info,
+            vec![id.clone()],
+            format!("{id}: {} limit released", kind.words()),
+        );
+    }
+    let links = |ups_a: &[bool], ups_b: &[bool], links: &[crate::backend::Link], ids: &[&str]| {
+        let mut ev = Vec::new();
+        for (i, (x, y)) in ups_a.iter().zip(ups_b).enumerate() {
+            if x != y {
+                let id = ids.get(i).copied().unwrap_or("?").to_string();
+                let detail = links
+                    .get(i)
+                    .map(|l| l.detail.to_string())
+                    .unwrap_or_default();
+                ev.push((*y, id, detail));
+            }
+        }
+        ev
+    };
+    let base_ids: Vec<&str> = system.bases.iter().map(|b| b.id.as_str()).collect();
+    let arm_ids: Vec<&str> = system.arms.iter().map(|a| a.id.as_str()).collect();
+    let mut flips = links(&a.base_up, &b.base_up, &s.base_links, &base_ids);
+    flips.extend(links(&a.arm_up, &b.arm_up, &s.arm_links, &arm_ids));
+    if a.localisation_up != b.localisation_up {
+        flips.push((
+            b.localisation_up,
+            "localisation".into(),
+            s.localisation.detail.to_string(),
+        ));
+    }
+    for (up, id, detail) in flips {
+        let (kind, level, word) = if up {
+            (EventKind::LinkUp, EventLevel::Info, "up")
+        } else {
+            (EventKind::LinkDown, EventLevel::Error, "down")
+        };
+        push(
+            kind,
+            level,
+            vec![id.clone()],
+            format!("{id} link {word}: {detail}"),
+        );
+    }
+    if a.operator != b.operator {
+        let text = match b.operator {
+            Some(session) => format!("operator: session {session}"),
+            None => "no operator: motion stopped".into(),
+        };
+        push(EventKind::Operator, EventLevel::Info, vec![], text);
+    }
+    if a.strain != b.strain {
+        let (level, text) = match b.strain {
+            StrainLevel::Ok => (EventLevel::Info, "grasp strain back to normal"),
+            StrainLevel::Warn => (EventLevel::Warning, "grasp strain above the warning level"),
+            StrainLevel::Freeze => (
+                EventLevel::Error,
+                "grasp strain above the freeze level: cooperative motion frozen",
+            ),
+        };
+        push(EventKind::Strain, level, vec![], text.into());
+    }
+    out
+}
+
+/// An open recording.
+struct Recorder {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    state: u16,
+    tf: u16,
+    scene: u16,
+    log: u16,
+    sequence: u32,
+    last_scene: Option<f64>,
+}
+
+fn json_schema<T: JsonSchema>() -> Vec<u8> {
+    serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
+}
+
+impl Recorder {
+    fn create(dir: &Path, config_text: &str) -> Result<Recorder, RecordError> {
+        std::fs::create_dir_all(dir)?;
+        let stamp = time::OffsetDateTime::now_utc();
+        let name = format!(
+            "coop-{:04}{:02}{:02}-{:02}{:02}{:02}.mcap",
+            stamp.year(),
+            u8::from(stamp.month()),
+            stamp.day(),
+            stamp.hour(),
+            stamp.minute(),
+            stamp.second()
+        );
+        let path = dir.join(name);
+        let file = File::create_new(&path)?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_BYTES))
+            .profile("")
+            .library(concat!("coop-teleop ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))?;
+        fn channel(
+            w: &mut mcap::Writer<BufWriter<File>>,
+            schema: &str,
+            data: &[u8],
+            topic: &str,
+        ) -> mcap::McapResult<u16> {
+            let id = w.add_schema(schema, "jsonschema", data)?;
+            w.add_channel(id, topic, "json", &BTreeMap::new())
+        }
+        let state = channel(
+            &mut writer,
+            "coop.State",
+            &json_schema::<crate::protocol::state::State<'static>>(),
+            "/coop/state",
+        )?;
+        let tf = channel(
+            &mut writer,
+            "foxglove.FrameTransforms",
+            &json_schema::<FrameTransforms>(),
+            "/tf",
+        )?;
+        let scene = channel(
+            &mut writer,
+            "foxglove.SceneUpdate",
+            &json_schema::<SceneUpdate>(),
+            "/scene",
+        )?;
+        let log = channel(
+            &mut writer,
+            "foxglove.Log",
+            &json_schema::<Log>(),
+            "/events",
+        )?;
+        writer.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "config.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(config_text.as_bytes()),
+        })?;
+        Ok(Recorder {
+            path,
+            writer,
+            state,
+            tf,
+            scene,
+            log,
+            sequence: 0,
+            last_scene: None,
+        })
+    }
+
+    fn write(&mut self, channel: u16, time: f64, data: &[u8]) -> Result<(), RecordError> {
+        self.sequence = self.sequence.wrapping_add(1);
+        let ns = (time.max(0.0) * 1e9) as u64;
+        self.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: self.sequence,
+                log_time: ns,
+                publish_time: ns,
+            },
+            data,
+        )?;
+        Ok(())
+    }
+
+    /// Writes one tick; returns the messages written.
+    fn tick(&mut self, system: &System, s: &Snapshot, state: &str) -> Result<u64, RecordError> {
+        let time = s.output.time;
+        self.write(self.state, time, state.as_bytes())?;
+        let tf = serde_json::to_vec(&transforms(system, s))?;
+        self.write(self.tf, time, &tf)?;
+        let mut n = 2;
+        if self
+            .last_scene
+            .is_none_or(|t| time - t >= 1.0 / SCENE_HZ - 1e-9)
+        {
+            self.last_scene = Some(time);
+            let scene = serde_json::to_vec(&scene(system, s))?;
+            self.write(self.scene, time, &scene)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    fn event(&mut self, e: &Event) -> Result<(), RecordError> {
+        let log = Log {
+            timestamp: Time::of(e.time),
+            level: match e.level {
+                EventLevel::Info => 2,
+                EventLevel::Warning => 3,
+                EventLevel::Error => 4,
+            },
+            message: e.message.clone(),
+            name: "coop-teleop".into(),
+            file: format!("{:?}", e.kind),
+            line: 0,
+        };
+        let data = serde_json::to_vec(&log)?;
+        self.write(self.log, e.time, &data)
+    }
+
+    fn finish(mut self) -> Result<(), RecordError> {
+        self.writer.finish()?;
+        Ok(())
+    }
+}
+
+/// Why a recording failed.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum RecordError {
+    /// The file system.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The MCAP writer.
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// Serialisation.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+// Foxglove's well-known message layouts (https://docs.foxglove.dev/docs/visualization/message-schemas),
+// written as our types so that their JSON Schema is generated like every other.
+
+#[derive(Serialize, JsonSchema)]
+struct Time {
+    sec: u64,
+    nsec: u32,
+}
+
+impl Time {
+    fn of(t: f64) -> Time {
+        let t = t.max(0.0);
+        Time {
+            sec: t.floor() as u64,
+            nsec: ((t - t.floor()) * 1e9).min(999_999_999.0) as u32,
+        }
+    }
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Quaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Pose3 {
+    position: Vector3,
+    orientation: Quaternion,
+}
+
+impl Pose3 {
+    fn of(iso: &Iso) -> Pose3 {
+        let t = iso.translation.vector;
+        let q = iso.rotation;
+        Pose3 {
+            position: Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            orientation: Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        }
+    }
+}
+
+#[derive(Serialize, JsonSchema)]
+struct FrameTransform {
+    timestamp: Time,
+    parent_frame_id: String,
+    child_frame_id: String,
+    translation: Vector3,
+    rotation: Quaternion,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct FrameTransforms {
+    transforms: Vec<FrameTransform>,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Color {
+    r: f64,
+    g: f64,
+    b: f64,
+    a: f64,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Primitive {
+    pose: Pose3,
+    size: Vector3,
+    color: Color,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct SceneEntity {
+    timestamp: Time,
+    frame_id: String,
+    id: String,
+    lifetime: Time,
+    frame_locked: bool,
+    metadata: Vec<()>,
+    arrows: Vec<()>,
+    cubes: Vec<Primitive>,
+    spheres: Vec<Primitive>,
+    cylinders: Vec<()>,
+    lines: Vec<()>,
+    triangles: Vec<()>,
+    texts: Vec<()>,
+    models: Vec<()>,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct SceneUpdate {
+    deletions: Vec<()>,
+    entities: Vec<SceneEntity>,
+}
+
+#[derive(Serialize, JsonSchema)]
+struct Log {
+    timestamp: Time,
+    level: u8,
+    message: String,
+    name: String,
+    file: String,
+    line: u32,
+}
+
+fn transform(time: f64, parent: &str, child: &str, iso: &Iso) -> FrameTransform {
+    let p = Pose3::of(iso);
+    FrameTransform {
+        timestamp: Time::of(time),
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: p.position,
+        rotation: p.orientation,
+    }
+}
+
+/// world → base (last known), base → mount or world → mount, mount → EE (measured),
+/// world → object.
+fn transforms(system: &System, s: &Snapshot) -> FrameTransforms {
+    let time = s.output.time;
+    let mut t = Vec::new();
+    for (j, base) in system.bases.iter().enumerate() {
+        if let Some(w) = s.last_world_from_base.get(j).copied().flatten() {
+            t.push(transform(time, "world", &base.id, &w));
+        }
+    }
+    for (i, arm) in system.arms.iter().enumerate() {
+        let mount = format!("{}.mount", arm.id);
+        match &arm.mount {
+            crate::system::Mount::OnBase {
+                base,
+                base_from_mount,
+            } => {
+                t.push(transform(
+                    time,
+                    &system.bases[*base].id,
+                    &mount,
+                    base_from_mount,
+                ));
+            }
+            crate::system::Mount::Fixed { world_from_mount } => {
+                t.push(transform(time, "world", &mount, world_from_mount));
+            }
+        }
+        if let Some(ee) = s.mount_from_ee.get(i).copied().flatten() {
+            t.push(transform(time, &mount, &arm.id, &ee));
+        }
+    }
+    if let Some(o) = &s.output.object {
+        t.push(transform(time, "world", "object", &o.world_from_object));
+    }
+    FrameTransforms { transforms: t }
+}
+
+fn entity(time: f64, id: &str, cubes: Vec<Primitive>, spheres: Vec<Primitive>) -> SceneEntity {
+    SceneEntity {
+        timestamp: Time::of(time),
+        frame_id: "world".into(),
+        id: id.into(),
+        lifetime: Time { sec: 0, nsec: 0 },
+        frame_locked: false,
+        metadata: vec![],
+        arrows: vec![],
+        cubes,
+        spheres,
+        cylinders: vec![],
+        lines: vec![],
+        triangles: vec![],
+        texts: vec![],
+        models: vec![],
+    }
+}
+
+/// The bases as boxes, the object as a sphere, EEs and targets as small spheres.
+fn scene(system: &System, s: &Snapshot) -> SceneUpdate {
+    let time = s.output.time;
+    let mut entities = Vec::new();
+    let grey = || Color {
+        r: 0.55,
+        g: 0.6,
+        b: 0.65,
+        a: 0.8,
+    };
+    for (j, base) in system.bases.iter().enumerate() {
+        let Some(w) = s.last_world_from_base.get(j).copied().flatten() else {
+            continue;
+        };
+        let [l, wd, h] = base.size;
+        let centre = w * nalgebra::Translation3::new(0.0, 0.0, h / 2.0);
+        entities.push(entity(
+            time,
+            &base.id,
+            vec![Primitive {
+                pose: Pose3::of(&centre),
+                size: Vector3 { x: l, y: wd, z: h },
+                color: grey(),
+            }],
+            vec![],
+        ));
+    }
+    let ball = |iso: &Iso, d: f64, c: Color| Primitive {
+        pose: Pose3::of(iso),
+        size: Vector3 { x: d, y: d, z: d },
+        color: c,
+    };
+    if let Some(o) = &s.output.object {
+        let a = if o.held { 0.5 } else { 0.2 };
+        entities.push(entity(
+            time,
+            "object",
+            vec![],
+            vec![ball(
+                &o.world_from_object,
+                o.diameter,
+                Color {
+                    r: 0.95,
+                    g: 0.6,
+                    b: 0.15,
+                    a,
+                },
+            )],
+        ));
+    }
+    for (i, arm) in system.arms.iter().enumerate() {
+        let Some(world_from_mount) =
+            arm.world_from_mount(|b| s.last_world_from_base.get(b).copied().flatten())
+        else {
+            continue;
+        };
+        let mut spheres = Vec::new();
+        if let Some(ee) = s.mount_from_ee.get(i).copied().flatten() {
+            let c = Color {
+                r: 0.2,
+                g: 0.7,
+                b: 1.0,
+                a: 1.0,
+            };
+            spheres.push(ball(&(world_from_mount * ee), 0.05, c));
+        }
+        if let Some(t) = s.output.arm_targets.get(i).copied().flatten() {
+            let c = Color {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 0.4,
+            };
+            spheres.push(ball(&(world_from_mount * t), 0.035, c));
+        }
+        entities.push(entity(time, &arm.id, vec![], spheres));
+    }
+    SceneUpdate {
+        deletions: vec![],
+        entities,
+    }
+}
