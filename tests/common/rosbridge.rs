@@ -10,7 +10,7 @@ use std::collections::{HashMap, HashSet};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::runtime::Runtime;
 use tokio::task::JoinHandle;
 use tokio_tungstenite::tungstenite::Message;
@@ -54,6 +54,8 @@ impl Flavour {
 pub struct Rec {
     pub session: usize,
     pub op: Value,
+    /// When the peer read it.
+    pub at: Instant,
     /// A real bridge of this flavour would have acted on it.
     pub delivered: bool,
 }
@@ -218,7 +220,7 @@ async fn serve(
                 {
                     s.feedback.insert(to, op["msg"].to_string());
                 }
-                s.log.push(Rec { session, op, delivered });
+                s.log.push(Rec { session, op, at: Instant::now(), delivered });
             }
             _ = tick.tick() => {
                 if !publishing.load(Ordering::SeqCst) {
