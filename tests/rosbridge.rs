@@ -55,9 +55,8 @@ fn connect(
     unit: &str,
     parts: RobotParts,
     config: &RosbridgeConfig,
-    control_rate_hz: f64,
 ) -> RosRobot {
-    let plan = RobotPlan::new(unit, parts, config, control_rate_hz).expect("valid");
+    let plan = RobotPlan::new(unit, parts, config).expect("valid");
     RosRobot::connect(rt.handle(), clock, &plan)
 }
 
@@ -113,7 +112,7 @@ publish_rate_hz = 50
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 250.0);
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     assert!(robot.take_base().is_none() && robot.take_arm().is_none());
@@ -245,7 +244,7 @@ fn base_rig(flavour: Flavour, extra: &str) -> BaseRig {
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "dingo", BASE, &config, 250.0);
+    let mut robot = connect(&rt, clock, "dingo", BASE, &config);
     let base = robot.take_base().expect("base");
     BaseRig {
         base,
@@ -337,7 +336,7 @@ reconnect_max_s = 0.4
 "#,
         peer.url()
     ));
-    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 100.0);
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     let moving = BaseVelocity {
@@ -448,7 +447,7 @@ fn refused_connection_is_reported_and_retried() {
         "url = \"ws://{addr}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2"
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "a1", BASE, &config, 100.0);
+    let mut robot = connect(&rt, clock, "a1", BASE, &config);
     let base = robot.take_base().expect("base");
     let seen = wait_until(LIMIT, || {
         let l = base.link(clock.now());
@@ -523,7 +522,7 @@ feedback_timeout_s = 0.3
         pose_json(Flavour::Ros2, frame, [0.4, 0.1, 0.3], identity),
     );
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "jaco", parts, &config, 100.0);
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
     let arm = robot.take_arm().expect("arm");
     let x_is = |x: f64| {
         arm.ee_pose()

@@ -5,6 +5,7 @@
 //! - [`validate`]: every rule the values must satisfy, including the coherence of the whole
 //!   (which back end drives and localises each part), listing every problem at once;
 //! - [`error`]: errors that name file, line and field;
+//! - [`tls`]: the certificate files a config names;
 //! - [`plan`]: what a valid file asks for — the system model, the control settings, and the
 //!   back ends to start with their settings.
 //!
@@ -17,6 +18,7 @@ pub mod error;
 pub mod file;
 pub mod localisation;
 pub mod plan;
+pub mod tls;
 pub mod unit;
 pub mod validate;
 
@@ -30,12 +32,12 @@ pub use localisation::{
     UpAxis,
 };
 pub use plan::{
-    BackendPlan, BodySelector, Drive, LocalisationPlan, NatNetPlan, NatNetSettings, Plan,
-    RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimPlan, default_name,
+    BackendPlan, BodySelector, Drive, LocalisationPlan, NatNetPlan, NatNetSettings, OdometryAnchor,
+    Plan, RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimPlan, default_name,
 };
 pub use unit::{
-    ArmConfig, BaseConfig, BaseKind, DynamicsConfig, PoseConfig, ReachConfig, RosVersion,
-    RosbridgeConfig, SimArmConfig, SimBaseConfig, UnitConfig,
+    ArmConfig, BaseConfig, BaseKind, CmdVelType, DynamicsConfig, LocaliseFrom, PoseConfig,
+    ReachConfig, RosVersion, RosbridgeConfig, SimArmConfig, SimBaseConfig, UnitConfig,
 };
 pub use validate::RobotParts;
 
@@ -55,7 +57,8 @@ pub fn from_text(text: &str, file: &Path) -> Result<Plan, ConfigError> {
 
 /// Checks and plans a parsed config; `text` is its source, for the lines of errors.
 pub fn plan(config: &Config, text: &str, file: &Path) -> Result<Plan, ConfigError> {
-    let issues = validate::validate(config);
+    let dir = file.parent().unwrap_or(Path::new(""));
+    let issues = validate::validate(config, dir);
     if issues.is_empty() {
         Ok(plan::build(config, file))
     } else {

@@ -11,7 +11,9 @@ use super::file::{Config, ControlConfig, GamepadConfig, ServerConfig};
 use super::localisation::{
     FilterConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport, UpAxis,
 };
-use super::unit::{ArmConfig, BaseConfig, PoseConfig, ReachConfig, RosbridgeConfig, SimBaseConfig};
+use super::unit::{
+    ArmConfig, BaseConfig, LocaliseFrom, PoseConfig, ReachConfig, RosbridgeConfig, SimBaseConfig,
+};
 use super::validate::RobotParts;
 use crate::control::dynamics::BaseDynamics;
 use crate::geometry::{BaseVelocity, Iso};
@@ -20,7 +22,7 @@ use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::fmt;
 use std::net::Ipv4Addr;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Everything a valid config asks for.
@@ -71,7 +73,8 @@ pub enum LocalisationPlan {
     Simulator,
     /// OptiTrack Motive over NatNet.
     NatNet(NatNetPlan),
-    /// Each base's unit's `pose_topic`: per base (system order), the robot that publishes it
+    /// Each base's unit's `pose_topic`, or its odometry anchored to the world (the robot's
+    /// [`RobotPlan::odometry_anchor`]): per base (system order), the robot that publishes it
     /// (index into [`BackendPlan::robots`]).
     Ros(Vec<usize>),
 }
@@ -194,27 +197,49 @@ pub struct RobotPlan {
     pub parts: RobotParts,
     /// Its checked section.
     pub rosbridge: RosbridgeConfig,
-    /// The rate its latest command is published at, Hz.
+    /// The rate its latest command is republished at, Hz.
     pub publish_rate_hz: f64,
     /// The `frame_id` of its EE targets and feedback.
     pub mount_frame: String,
+    /// The CA file to trust for a `wss://` bridge, resolved against the config's folder.
+    pub ca_file: Option<PathBuf>,
+    /// With odometry localisation (`localise_from = "odometry"`): how its odometry is anchored.
+    pub odometry_anchor: Option<OdometryAnchor>,
+}
+
+/// How a base's odometry becomes a world pose: its first message is taken to be the base at
+/// `world_from_start`; after that the base moves as its odometry says (and drifts with it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdometryAnchor {
+    /// Where the base stands when its first odometry message arrives (`odom_start`).
+    pub world_from_start: Iso,
+    /// The base's `base_from_body`: localisation reports the tracked body, the controller
+    /// removes this calibration again, so an odometry pose (of the base itself) is composed
+    /// with it.
+    pub base_from_body: Iso,
 }
 
 impl RobotPlan {
-    /// Checks one robot's section on its own (a unit `unit_id` with `parts`; `control_rate_hz`
-    /// is the publish rate when the section gives none) — what the config loader does for each
-    /// rosbridge unit, for tools and tests that start one robot.
+    /// Checks one robot's section on its own (a unit `unit_id` with `parts`; relative file names
+    /// from the current folder) — what the config loader does for each rosbridge unit, for
+    /// tools and tests that start one robot. A base localised from odometry gets an identity
+    /// `base_from_body`.
     pub fn new(
         unit_id: &str,
         parts: RobotParts,
         rosbridge: &RosbridgeConfig,
-        control_rate_hz: f64,
     ) -> Result<RobotPlan, Issues> {
-        let issues = super::validate::rosbridge(unit_id, parts, rosbridge, control_rate_hz);
+        let issues = super::validate::rosbridge(unit_id, parts, rosbridge);
         if !issues.is_empty() {
             return Err(Issues(issues));
         }
-        Ok(robot_plan(unit_id, parts, rosbridge, control_rate_hz))
+        Ok(robot_plan(
+            unit_id,
+            parts,
+            rosbridge,
+            Path::new(""),
+            Iso::identity(),
+        ))
     }
 }
 
@@ -222,14 +247,27 @@ fn robot_plan(
     unit_id: &str,
     parts: RobotParts,
     rosbridge: &RosbridgeConfig,
-    control_rate_hz: f64,
+    dir: &Path,
+    base_from_body: Iso,
 ) -> RobotPlan {
+    let odometry = rosbridge.localise_from == LocaliseFrom::Odometry;
     RobotPlan {
         unit_id: unit_id.to_string(),
         parts,
         rosbridge: rosbridge.clone(),
-        publish_rate_hz: rosbridge.publish_rate(control_rate_hz),
+        publish_rate_hz: rosbridge.publish_rate_hz,
         mount_frame: rosbridge.mount_frame_for(unit_id),
+        ca_file: rosbridge
+            .ca_file
+            .as_deref()
+            .map(|f| super::validate::resolve(dir, f)),
+        odometry_anchor: odometry.then(|| OdometryAnchor {
+            world_from_start: rosbridge
+                .odom_start
+                .as_ref()
+                .map_or_else(Iso::identity, iso),
+            base_from_body,
+        }),
     }
 }
 
@@ -283,6 +321,7 @@ pub struct SimArmSetup {
 /// system when the config has no `name`.
 pub(super) fn build(config: &Config, file: &Path) -> Plan {
     let system = build_system(config, file);
+    let dir = file.parent().unwrap_or(Path::new(""));
     let robot_units: Vec<usize> = config
         .units
         .iter()
@@ -294,11 +333,16 @@ pub(super) fn build(config: &Config, file: &Path) -> Plan {
         .filter_map(|&i| {
             let u = &config.units[i];
             let rb = u.rosbridge.as_ref()?;
+            let base_from_body = u
+                .base
+                .as_ref()
+                .map_or_else(Iso::identity, |b| iso(&b.base_from_body));
             Some(robot_plan(
                 &u.id,
                 RobotParts::of(u),
                 rb,
-                config.control.rate_hz,
+                dir,
+                base_from_body,
             ))
         })
         .collect();

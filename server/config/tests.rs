@@ -147,7 +147,8 @@ fn the_whole_is_checked_not_only_the_parts() {
     assert_eq!(b.arms, [Drive::Simulator, Drive::Robot(0)]);
     assert_eq!(b.robots[0].unit_id, "husky");
     assert_eq!(b.robots[0].mount_frame, "husky_arm_mount");
-    assert_eq!(b.robots[0].publish_rate_hz, 250.0);
+    assert_eq!(b.robots[0].publish_rate_hz, 50.0);
+    assert_eq!(b.robots[0].odometry_anchor, None);
     // A ROS-localised base needs a rosbridge section at all.
     let sim_base = format!(
         "[localisation]\nsource = \"ros\"\n{TWO_FIXED}\n[[unit]]\nid = \"dingo\"\n[unit.base]\nkind = \"holonomic\"\n"
@@ -239,7 +240,7 @@ mod rosbridge {
     }
 
     fn issues(c: &RosbridgeConfig, unit: &str, parts: RobotParts) -> Issues {
-        RobotPlan::new(unit, parts, c, 250.0).expect_err("invalid")
+        RobotPlan::new(unit, parts, c).expect_err("invalid")
     }
 
     fn fields(e: &Issues) -> Vec<String> {
@@ -256,15 +257,21 @@ mod rosbridge {
         let c =
             section("url = \"ws://10.0.0.2:9090\"\nros_version = 1\ncmd_vel_topic = \"/cmd_vel\"");
         assert_eq!(c.feedback_timeout_s, 0.5);
-        assert_eq!((c.throttle_ms, c.publish_rate_hz), (0, None));
+        assert_eq!((c.throttle_ms, c.publish_rate_hz), (0, 50.0));
+        assert_eq!(c.cmd_vel_type, crate::config::CmdVelType::Twist);
+        assert_eq!(c.localise_from, crate::config::LocaliseFrom::PoseTopic);
         assert_eq!((c.reconnect_min_s, c.reconnect_max_s), (0.25, 5.0));
         let parts = RobotParts {
             base: true,
             arm: false,
         };
-        let plan = RobotPlan::new("husky", parts, &c, 250.0).expect("valid");
+        let plan = RobotPlan::new("husky", parts, &c).expect("valid");
         assert_eq!(plan.mount_frame, "husky_arm_mount");
-        assert_eq!(plan.publish_rate_hz, 250.0);
+        assert_eq!(
+            plan.publish_rate_hz, 50.0,
+            "50 Hz unless set, whatever the control rate"
+        );
+        assert_eq!((plan.ca_file.as_ref(), plan.odometry_anchor), (None, None));
         assert!(toml::from_str::<RosbridgeConfig>("url = \"ws://h:1\"\nros_version = 3").is_err());
         assert!(
             toml::from_str::<RosbridgeConfig>(
@@ -326,21 +333,83 @@ reconnect_max_s = 1
             ],
             "{err}"
         );
-        let wss = section("url = \"wss://h:9090\"\nros_version = 1");
         let parts = RobotParts {
             base: false,
             arm: false,
         };
-        let msg = issues(&wss, "u", parts).to_string();
+        let wss = section("url = \"wss://h:9090\"\nros_version = 1");
         assert!(
-            msg.contains("rosbridge.url") && msg.contains("wss://"),
-            "{msg}"
+            RobotPlan::new("u", parts, &wss).is_ok(),
+            "wss:// is dialled with TLS"
         );
         let nan = section("url = \"ws://h:9090\"\nros_version = 1\nfeedback_timeout_s = nan");
         assert_eq!(fields(&issues(&nan, "u", parts))[0], "feedback_timeout_s");
-        let no_rate = section("url = \"ws://h:9090\"\nros_version = 1");
-        let e = RobotPlan::new("u", parts, &no_rate, f64::NAN).expect_err("no rate");
+        let no_rate = section("url = \"ws://h:9090\"\nros_version = 1\npublish_rate_hz = nan");
+        let e = RobotPlan::new("u", parts, &no_rate).expect_err("no rate");
         assert_eq!(fields(&e), ["publish_rate_hz"]);
+    }
+
+    #[test]
+    fn twist_stamped_needs_a_frame_and_a_ca_file_needs_wss() {
+        let base = RobotParts {
+            base: true,
+            arm: false,
+        };
+        let head = "url = \"ws://h:9090\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\n";
+        let no_frame = section(&format!("{head}cmd_vel_type = \"twist_stamped\""));
+        let e = issues(&no_frame, "u", base);
+        assert_eq!(fields(&e), ["cmd_vel_frame"]);
+        assert!(
+            e.to_string()
+                .contains("required with cmd_vel_type = \"twist_stamped\""),
+            "{e}"
+        );
+        let framed = section(&format!(
+            "{head}cmd_vel_type = \"twist_stamped\"\ncmd_vel_frame = \"base_link\""
+        ));
+        assert!(RobotPlan::new("u", base, &framed).is_ok());
+        let stray = section(&format!("{head}cmd_vel_frame = \"base_link\""));
+        assert_eq!(fields(&issues(&stray, "u", base)), ["cmd_vel_frame"]);
+        let plain_ca = section(&format!("{head}ca_file = \"ca.pem\""));
+        let e = issues(&plain_ca, "u", base);
+        assert!(e.to_string().contains("only used with a wss://"), "{e}");
+        let missing_ca = section(
+            "url = \"wss://h:9090\"\nros_version = 2\ncmd_vel_topic = \"/c\"\nca_file = \"/nonexistent/ca.pem\"",
+        );
+        let e = issues(&missing_ca, "u", base);
+        assert!(
+            e.to_string()
+                .contains("cannot read CA file /nonexistent/ca.pem"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn odometry_localisation_needs_a_topic_and_a_start_pose() {
+        let base = RobotParts {
+            base: true,
+            arm: false,
+        };
+        let head = "url = \"ws://h:9090\"\nros_version = 1\ncmd_vel_topic = \"/cmd_vel\"\n";
+        let bare = section(&format!("{head}localise_from = \"odometry\""));
+        let e = issues(&bare, "dingo", base);
+        assert_eq!(fields(&e), ["odom_topic", "odom_start"], "{e}");
+        let ok = section(&format!(
+            "{head}localise_from = \"odometry\"\nodom_topic = \"/odom\"\nodom_start = {{ p = [1, 2, 0], rpy_deg = [0, 0, 90] }}"
+        ));
+        let plan = RobotPlan::new("dingo", base, &ok).expect("valid");
+        let anchor = plan.odometry_anchor.expect("anchored");
+        assert!((anchor.world_from_start.translation.vector.x - 1.0).abs() < 1e-12);
+        let stray = section(&format!("{head}odom_start = {{ p = [0, 0, 0] }}"));
+        assert_eq!(fields(&issues(&stray, "dingo", base)), ["odom_start"]);
+        let arm = RobotParts {
+            base: false,
+            arm: true,
+        };
+        let no_base = section(
+            "url = \"ws://h:9090\"\nros_version = 1\nee_target_topic = \"/t\"\nee_pose_topic = \"/p\"\nlocalise_from = \"odometry\"",
+        );
+        assert_eq!(fields(&issues(&no_base, "arm1", arm)), ["localise_from"]);
     }
 
     #[test]

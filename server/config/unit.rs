@@ -5,6 +5,7 @@ use crate::geometry::{Iso, rotation_rpy};
 pub use crate::system::BaseKind;
 use nalgebra::{Translation3, UnitQuaternion};
 use serde::Deserialize;
+use std::path::PathBuf;
 
 /// One unit: an arm with or without a base, or a base with no arm (`[[unit]]`).
 #[derive(Clone, Debug, Deserialize)]
@@ -197,7 +198,7 @@ impl Default for SimArmConfig {
 
 /// A pose in a config file: position `p` (metres) and either `rpy_deg` (roll, pitch, yaw in
 /// degrees, extrinsic x-y-z) or `q` (quaternion x, y, z, w). Both absent means no rotation.
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PoseConfig {
     /// Position, metres. Default [0, 0, 0].
@@ -276,13 +277,28 @@ impl From<RosVersion> for u8 {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RosbridgeConfig {
-    /// WebSocket URL of the robot's rosbridge server, e.g. "ws://192.168.0.20:9090".
+    /// WebSocket URL of the robot's rosbridge server: "ws://192.168.0.20:9090", or
+    /// "wss://robot.lab.example:9090" for a bridge behind TLS.
     pub url: String,
+    /// With a `wss://` URL: a PEM file of the certificate authorities to trust besides the
+    /// system's (e.g. the lab's own CA, or the bridge's self-signed certificate). A relative path
+    /// is taken from the config file's folder. Default: the built-in web roots only.
+    #[serde(default)]
+    pub ca_file: Option<PathBuf>,
     /// 1 or 2.
     pub ros_version: RosVersion,
-    /// Base velocity command topic (geometry_msgs/Twist), e.g. "/cmd_vel". Required with a base.
+    /// Base velocity command topic, e.g. "/cmd_vel". Required with a base.
     #[serde(default)]
     pub cmd_vel_topic: Option<String>,
+    /// Message type of `cmd_vel_topic`: "twist" (geometry_msgs/Twist, default) or
+    /// "twist_stamped" (geometry_msgs/TwistStamped, as ROS 2 Jazzy's navigation and many newer
+    /// drivers take; needs `cmd_vel_frame`).
+    #[serde(default)]
+    pub cmd_vel_type: CmdVelType,
+    /// `header.frame_id` of TwistStamped base commands, e.g. "base_link". Required with
+    /// `cmd_vel_type = "twist_stamped"`.
+    #[serde(default)]
+    pub cmd_vel_frame: Option<String>,
     /// Arm EE target topic (geometry_msgs/PoseStamped in the mount frame). Required with an arm.
     #[serde(default)]
     pub ee_target_topic: Option<String>,
@@ -292,13 +308,25 @@ pub struct RosbridgeConfig {
     /// EE pose feedback topic (geometry_msgs/PoseStamped, mount frame). Required with an arm.
     #[serde(default)]
     pub ee_pose_topic: Option<String>,
-    /// Optional odometry topic (nav_msgs/Odometry), shown in the UI.
+    /// Odometry topic (nav_msgs/Odometry): shown in the UI, watched for freshness (the base's
+    /// link is down while it is stale), and with `localise_from = "odometry"` the base's pose.
     #[serde(default)]
     pub odom_topic: Option<String>,
     /// Localisation pose topic (geometry_msgs/PoseStamped in the world frame, as published by
-    /// mocap4ros2 or vrpn_mocap), used when `[localisation] source = "ros"`.
+    /// mocap4ros2 or vrpn_mocap), used when `[localisation] source = "ros"` and
+    /// `localise_from = "pose_topic"`.
     #[serde(default)]
     pub pose_topic: Option<String>,
+    /// With `[localisation] source = "ros"`: what localises this base, "pose_topic" (default:
+    /// a world-frame pose, e.g. motion capture through ROS) or "odometry" (`odom_topic`, anchored
+    /// to the world at `odom_start`: relative, so it drifts, and the console says so).
+    #[serde(default)]
+    pub localise_from: LocaliseFrom,
+    /// With `localise_from = "odometry"`: where the base stands in the world
+    /// (`world_from_base`) when its first odometry message arrives; the odometry is anchored
+    /// there. Required with odometry localisation.
+    #[serde(default)]
+    pub odom_start: Option<PoseConfig>,
     /// Feedback older than this marks the robot's link down (cooperative motion freezes), seconds.
     /// Default 0.5.
     #[serde(default = "default_feedback_timeout")]
@@ -306,18 +334,45 @@ pub struct RosbridgeConfig {
     /// Throttle for feedback subscriptions, milliseconds (0 = every message). Default 0.
     #[serde(default)]
     pub throttle_ms: u32,
-    /// Rate at which the latest command is published, Hz. Default: the control rate.
-    #[serde(default)]
-    pub publish_rate_hz: Option<f64>,
+    /// Rate at which the latest command is republished while it stays the same, Hz; a change to
+    /// or from zero goes out at once, whatever the rate. Default 50 (kind to the Python bridge).
+    #[serde(default = "default_publish_rate")]
+    pub publish_rate_hz: f64,
     /// First wait before reconnecting after a failure, seconds; it doubles on each failure up to
-    /// `reconnect_max_s`. Default 0.25.
+    /// `reconnect_max_s`. The same backoff paces the retries of a refused advertisement or
+    /// subscription. Default 0.25.
     #[serde(default = "default_reconnect_min")]
     pub reconnect_min_s: f64,
-    /// Longest wait between reconnection attempts, seconds. Default 5.
+    /// Longest wait between reconnection (and re-announcement) attempts, seconds. Default 5.
     #[serde(default = "default_reconnect_max")]
     pub reconnect_max_s: f64,
 }
 
+/// The message type of a base's velocity command topic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CmdVelType {
+    /// geometry_msgs/Twist.
+    #[default]
+    Twist,
+    /// geometry_msgs/TwistStamped (header frame `cmd_vel_frame`).
+    TwistStamped,
+}
+
+/// What localises a ROS base under `[localisation] source = "ros"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocaliseFrom {
+    /// `pose_topic`: a world-frame PoseStamped.
+    #[default]
+    PoseTopic,
+    /// `odom_topic` anchored at `odom_start`: relative, drifting.
+    Odometry,
+}
+
+fn default_publish_rate() -> f64 {
+    50.0
+}
 fn default_feedback_timeout() -> f64 {
     0.5
 }
@@ -334,10 +389,5 @@ impl RosbridgeConfig {
         self.mount_frame
             .clone()
             .unwrap_or_else(|| format!("{unit_id}_arm_mount"))
-    }
-
-    /// The command publishing rate: `publish_rate_hz`, or the control rate.
-    pub fn publish_rate(&self, control_rate_hz: f64) -> f64 {
-        self.publish_rate_hz.unwrap_or(control_rate_hz)
     }
 }

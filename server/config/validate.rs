@@ -6,13 +6,18 @@
 use super::error::{ConfigIssue, FieldPath};
 use super::file::Config;
 use super::localisation::{LocalisationSource, NatNetConfig, Transport};
-use super::unit::{ArmConfig, BaseConfig, RosbridgeConfig, UnitConfig};
+use super::unit::{ArmConfig, BaseConfig, CmdVelType, LocaliseFrom, RosbridgeConfig, UnitConfig};
 use crate::system::MAX_PARTS;
 use std::net::Ipv4Addr;
+use std::path::{Path, PathBuf};
 
-/// Every problem of `config`, in file order as far as possible; empty when it is valid.
-pub fn validate(config: &Config) -> Vec<ConfigIssue> {
-    let mut c = Checks::default();
+/// Every problem of `config`, in file order as far as possible; empty when it is valid. Files
+/// the config names (a rosbridge `ca_file`) are read relative to `dir`, the config file's folder.
+pub fn validate(config: &Config, dir: &Path) -> Vec<ConfigIssue> {
+    let mut c = Checks {
+        dir: dir.to_path_buf(),
+        ..Checks::default()
+    };
     control(config, &mut c);
     server(config, &mut c);
     localisation(config, &mut c);
@@ -27,18 +32,22 @@ pub fn validate(config: &Config) -> Vec<ConfigIssue> {
 }
 
 /// The problems of one robot's `[unit.rosbridge]` section for a unit with `parts`, with paths
-/// relative to the unit (`rosbridge.cmd_vel_topic`); `control_rate_hz` is the publish rate when
-/// the section gives none.
-pub fn rosbridge(
-    unit_id: &str,
-    parts: RobotParts,
-    section: &RosbridgeConfig,
-    control_rate_hz: f64,
-) -> Vec<ConfigIssue> {
+/// relative to the unit (`rosbridge.cmd_vel_topic`); a relative `ca_file` is read from the
+/// current folder.
+pub fn rosbridge(unit_id: &str, parts: RobotParts, section: &RosbridgeConfig) -> Vec<ConfigIssue> {
     let mut c = Checks::default();
     let mut u = c.unit(None, unit_id);
-    rosbridge_section(&mut u, parts, section, control_rate_hz);
+    rosbridge_section(&mut u, parts, section);
     c.issues
+}
+
+/// Where a config's file names point: `name` as it is if absolute, else inside `dir`.
+pub fn resolve(dir: &Path, name: &Path) -> PathBuf {
+    if name.is_absolute() || dir.as_os_str().is_empty() {
+        name.to_path_buf()
+    } else {
+        dir.join(name)
+    }
 }
 
 /// Which parts the unit of a rosbridge section has: decides the topics it needs.
@@ -71,6 +80,8 @@ pub fn natnet(natnet: &NatNetConfig) -> Vec<ConfigIssue> {
 #[derive(Default)]
 struct Checks {
     issues: Vec<ConfigIssue>,
+    /// The folder relative file names are read from.
+    dir: PathBuf,
 }
 
 impl Checks {
@@ -583,7 +594,7 @@ fn units(config: &Config, c: &mut Checks) {
             arm(ac, uc.base.is_some(), &mut u);
         }
         if let Some(rb) = &uc.rosbridge {
-            rosbridge_section(&mut u, RobotParts::of(uc), rb, config.control.rate_hz);
+            rosbridge_section(&mut u, RobotParts::of(uc), rb);
         }
         // Who localises this unit's base.
         if let Some(bc) = &uc.base {
@@ -603,12 +614,28 @@ fn units(config: &Config, c: &mut Checks) {
                      section to read its pose topic from"
                         .into(),
                 ),
-                (LocalisationSource::Ros, Some(rb)) if rb.pose_topic.is_none() => u.issue(
-                    &["rosbridge", "pose_topic"],
-                    "required with localisation source \"ros\": the world-frame PoseStamped topic \
-                     of this base (e.g. from mocap4ros2 or vrpn_mocap)"
-                        .into(),
-                ),
+                (LocalisationSource::Ros, Some(rb))
+                    if rb.localise_from == LocaliseFrom::PoseTopic && rb.pose_topic.is_none() =>
+                {
+                    u.issue(
+                        &["rosbridge", "pose_topic"],
+                        "required with localisation source \"ros\": the world-frame PoseStamped \
+                         topic of this base (e.g. from mocap4ros2 or vrpn_mocap); or localise it \
+                         from its odometry (it drifts) with localise_from = \"odometry\", \
+                         odom_topic and odom_start"
+                            .into(),
+                    )
+                }
+                (LocalisationSource::Natnet, Some(rb))
+                    if rb.localise_from == LocaliseFrom::Odometry =>
+                {
+                    u.issue(
+                        &["rosbridge", "localise_from"],
+                        "odometry localises a base only with [localisation] source = \"ros\" \
+                         (the source is \"natnet\"): set source = \"ros\" or remove this"
+                            .into(),
+                    )
+                }
                 (LocalisationSource::Natnet, _) => {
                     let body = match (bc.rigid_body_id, &bc.rigid_body) {
                         (Some(id), _) => format!("rigid body id {id}"),
@@ -835,15 +862,23 @@ fn arm(ac: &ArmConfig, on_base: bool, u: &mut UnitChecks<'_>) {
     }
 }
 
-fn rosbridge_section(
-    u: &mut UnitChecks<'_>,
-    parts: RobotParts,
-    rb: &RosbridgeConfig,
-    control_rate_hz: f64,
-) {
+fn rosbridge_section(u: &mut UnitChecks<'_>, parts: RobotParts, rb: &RosbridgeConfig) {
     let key = |k: &'static str| ["rosbridge", k];
     if let Err(e) = check_url(&rb.url) {
         u.issue(&key("url"), e);
+    }
+    if let Some(ca) = &rb.ca_file {
+        if !rb.url.starts_with("wss://") {
+            u.issue(
+                &key("ca_file"),
+                "a CA file is only used with a wss:// (TLS) url; remove it or use wss://".into(),
+            );
+        } else {
+            let path = resolve(&u.checks.dir, ca);
+            if let Err(e) = crate::config::tls::read_ca_file(&path) {
+                u.issue(&key("ca_file"), e);
+            }
+        }
     }
     // Topics of a part: (field, topic, the unit has the part, part, example if required).
     let per_part = [
@@ -915,6 +950,62 @@ fn rosbridge_section(
     {
         u.issue(&key("mount_frame"), e);
     }
+    match (rb.cmd_vel_type, &rb.cmd_vel_frame) {
+        (CmdVelType::TwistStamped, None) if parts.base => u.issue(
+            &key("cmd_vel_frame"),
+            "required with cmd_vel_type = \"twist_stamped\": the header frame_id the driver \
+             expects of its velocity commands, e.g. \"base_link\""
+                .into(),
+        ),
+        (CmdVelType::Twist, Some(_)) => u.issue(
+            &key("cmd_vel_frame"),
+            "only used with cmd_vel_type = \"twist_stamped\" (a geometry_msgs/Twist has no \
+             header): set the type or remove this"
+                .into(),
+        ),
+        (_, Some(frame)) => {
+            if let Err(e) = check_name(frame, false) {
+                u.issue(&key("cmd_vel_frame"), e);
+            }
+        }
+        _ => {}
+    }
+    if rb.localise_from == LocaliseFrom::Odometry || rb.odom_start.is_some() {
+        if !parts.base {
+            u.issue(
+                &key("localise_from"),
+                "the unit has no base to localise; remove localise_from and odom_start".into(),
+            );
+        } else if rb.localise_from != LocaliseFrom::Odometry {
+            u.issue(
+                &key("odom_start"),
+                "only used with localise_from = \"odometry\": set it or remove this".into(),
+            );
+        } else {
+            if rb.odom_topic.is_none() {
+                u.issue(
+                    &key("odom_topic"),
+                    "required with localise_from = \"odometry\": the base's nav_msgs/Odometry \
+                     topic, e.g. \"/odom\""
+                        .into(),
+                );
+            }
+            match &rb.odom_start {
+                None => u.issue(
+                    &key("odom_start"),
+                    "required with localise_from = \"odometry\": where the base stands in the \
+                     world when its first odometry message arrives, e.g. \
+                     { p = [0, 0, 0], rpy_deg = [0, 0, 0] }"
+                        .into(),
+                ),
+                Some(p) => {
+                    if let Err(e) = p.to_iso() {
+                        u.issue(&key("odom_start"), e);
+                    }
+                }
+            }
+        }
+    }
     let t = rb.feedback_timeout_s;
     if !(pos(t) && t <= 10.0) {
         u.issue(
@@ -930,20 +1021,10 @@ fn rosbridge_section(
             ),
         );
     }
-    match rb.publish_rate_hz {
-        Some(r) => u.check(&key("publish_rate_hz"), within(r, 1.0, 1000.0), || {
-            format!("must be between 1 and 1000 Hz (got {r})")
-        }),
-        None => u.check(
-            &key("publish_rate_hz"),
-            within(control_rate_hz, 1.0, 1000.0),
-            || {
-                format!(
-                    "the control rate ({control_rate_hz} Hz) cannot be the publish rate; set 1 to 1000 Hz"
-                )
-            },
-        ),
-    }
+    let r = rb.publish_rate_hz;
+    u.check(&key("publish_rate_hz"), within(r, 1.0, 1000.0), || {
+        format!("must be between 1 and 1000 Hz (got {r})")
+    });
     let (lo, hi) = (rb.reconnect_min_s, rb.reconnect_max_s);
     u.check(&key("reconnect_min_s"), pos(lo) && lo <= 60.0, || {
         format!("must be > 0 and <= 60 seconds (got {lo})")
@@ -955,17 +1036,13 @@ fn rosbridge_section(
     );
 }
 
-/// A `ws://host:port` URL the client can dial.
+/// A `ws://host:port` or `wss://host:port` URL the client can dial.
 fn check_url(url: &str) -> Result<(), String> {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-    if url.starts_with("wss://") {
+    if !url.starts_with("ws://") && !url.starts_with("wss://") {
         return Err(format!(
-            "`{url}`: wss:// (TLS) is not supported by this build; use ws:// (e.g. through a tunnel)"
-        ));
-    }
-    if !url.starts_with("ws://") {
-        return Err(format!(
-            "`{url}` must be a WebSocket URL such as \"ws://192.168.0.20:9090\""
+            "`{url}` must be a WebSocket URL such as \"ws://192.168.0.20:9090\" (or \
+             \"wss://…\" for a bridge behind TLS)"
         ));
     }
     url.into_client_request()

@@ -754,6 +754,13 @@ impl Controller {
     ) {
         self.carry = None;
         if let Some(part) = mode.parts().first().copied() {
+            // A part whose link is down cannot take commands: nothing moves, nothing is shown
+            // moving (a ROS topic of the wrong type, a lost bridge).
+            let link_ok = match part {
+                Part::Arm(i) => m.arm_link_ok[i],
+                Part::Base(j) => m.base_link_ok[j],
+            };
+            let active = active && link_ok;
             match part {
                 Part::Arm(i) => self.move_arm(i, active, axes, dt, out),
                 Part::Base(j) => {

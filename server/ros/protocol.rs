@@ -1,7 +1,9 @@
 //! The rosbridge v2 wire format the robot adapter speaks: the client ops it sends (`advertise`,
-//! `publish`, `subscribe`, `unadvertise`, `unsubscribe`, each with an `id`), the server ops it
-//! reads (`publish`, `status`), and the JSON of the ROS messages a console exchanges:
-//! geometry_msgs/Twist and geometry_msgs/PoseStamped out, PoseStamped and nav_msgs/Odometry in.
+//! `publish`, `subscribe`, `unadvertise`, `unsubscribe`, `call_service`, each with an `id`), the
+//! server ops it reads (`publish`, `status`, `service_response`), and the JSON of the ROS
+//! messages a console exchanges: geometry_msgs/Twist or TwistStamped and
+//! geometry_msgs/PoseStamped out, PoseStamped and nav_msgs/Odometry in; and rosapi's
+//! `/rosapi/topic_type` service, which tells the type the ROS graph has for a topic.
 //!
 //! ROS 1 and ROS 2 bridges differ in type names (`geometry_msgs/Twist` vs
 //! `geometry_msgs/msg/Twist`) and header stamps (`{secs, nsecs}` vs `{sec, nanosec}`); a ROS 1
@@ -23,6 +25,8 @@ pub const MAX_INCOMING_BYTES: usize = 256 * 1024;
 pub enum MsgType {
     /// geometry_msgs/Twist: base velocity commands.
     Twist,
+    /// geometry_msgs/TwistStamped: base velocity commands with a header.
+    TwistStamped,
     /// geometry_msgs/PoseStamped: EE targets, EE feedback, localisation poses.
     PoseStamped,
     /// nav_msgs/Odometry: base odometry.
@@ -35,6 +39,8 @@ impl MsgType {
         match (self, version) {
             (MsgType::Twist, RosVersion::Ros1) => "geometry_msgs/Twist",
             (MsgType::Twist, RosVersion::Ros2) => "geometry_msgs/msg/Twist",
+            (MsgType::TwistStamped, RosVersion::Ros1) => "geometry_msgs/TwistStamped",
+            (MsgType::TwistStamped, RosVersion::Ros2) => "geometry_msgs/msg/TwistStamped",
             (MsgType::PoseStamped, RosVersion::Ros1) => "geometry_msgs/PoseStamped",
             (MsgType::PoseStamped, RosVersion::Ros2) => "geometry_msgs/msg/PoseStamped",
             (MsgType::Odometry, RosVersion::Ros1) => "nav_msgs/Odometry",
@@ -81,6 +87,20 @@ pub fn unsubscribe(id: &str, topic: &str) -> Value {
     json!({"op": "unsubscribe", "id": id, "topic": topic})
 }
 
+/// rosapi's service that answers the type of a topic (`{"topic"}` → `{"type"}`, `""` when the
+/// graph has no such topic); there on ROS 1 and ROS 2 bridges alike.
+pub const TOPIC_TYPE_SERVICE: &str = "/rosapi/topic_type";
+
+/// `{"op":"call_service","id":…,"service":…,"args":…}`.
+pub fn call_service(id: &str, service: &str, args: Value) -> Value {
+    json!({"op": "call_service", "id": id, "service": service, "args": args})
+}
+
+/// The `call_service` op that asks rosapi the type of `topic`.
+pub fn topic_type_query(id: &str, topic: &str) -> Value {
+    call_service(id, TOPIC_TYPE_SERVICE, json!({"topic": topic}))
+}
+
 /// A ROS time: seconds and nanoseconds since the Unix epoch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RosTime {
@@ -120,15 +140,30 @@ pub fn twist(v: BaseVelocity) -> Value {
     })
 }
 
-/// geometry_msgs/PoseStamped of `pose` in frame `frame_id`, stamped `stamp`. A ROS 1 header
-/// also carries `seq` (0: the publisher fills it in). The caller passes a finite pose.
-pub fn pose_stamped(version: RosVersion, frame_id: &str, stamp: RosTime, pose: &Iso) -> Value {
-    let header = match version {
+/// geometry_msgs/TwistStamped of a base velocity in frame `frame_id`, stamped `stamp`.
+pub fn twist_stamped(
+    version: RosVersion,
+    frame_id: &str,
+    stamp: RosTime,
+    v: BaseVelocity,
+) -> Value {
+    json!({"header": header(version, frame_id, stamp), "twist": twist(v)})
+}
+
+/// A std_msgs/Header. A ROS 1 header also carries `seq` (0: the publisher fills it in).
+fn header(version: RosVersion, frame_id: &str, stamp: RosTime) -> Value {
+    match version {
         RosVersion::Ros1 => {
             json!({"seq": 0, "stamp": stamp.to_json(version), "frame_id": frame_id})
         }
         RosVersion::Ros2 => json!({"stamp": stamp.to_json(version), "frame_id": frame_id}),
-    };
+    }
+}
+
+/// geometry_msgs/PoseStamped of `pose` in frame `frame_id`, stamped `stamp`. The caller passes
+/// a finite pose.
+pub fn pose_stamped(version: RosVersion, frame_id: &str, stamp: RosTime, pose: &Iso) -> Value {
+    let header = header(version, frame_id, stamp);
     let [x, y, z] = position_of(pose);
     let [qx, qy, qz, qw] = quaternion_xyzw(pose);
     json!({
@@ -195,6 +230,15 @@ pub enum Incoming {
         /// The text.
         msg: String,
     },
+    /// The answer to a `call_service`.
+    ServiceResponse {
+        /// The id of the call.
+        id: Option<String>,
+        /// The call succeeded.
+        result: bool,
+        /// Its values (on failure, a ROS 1 bridge puts the error text here).
+        values: Value,
+    },
     /// Any other op (ignored).
     Other {
         /// Its `op`.
@@ -233,6 +277,12 @@ pub fn parse_incoming(text: &str) -> Result<Incoming, MsgError> {
                 }),
             }
         }
+        "service_response" => Ok(Incoming::ServiceResponse {
+            id: text_field(&map, "id"),
+            // Bridges before the `result` field answered only on success.
+            result: !matches!(map.get("result"), Some(Value::Bool(false))),
+            values: map.remove("values").unwrap_or(Value::Null),
+        }),
         "status" => Ok(Incoming::Status {
             level: text_field(&map, "level").unwrap_or_default(),
             id: text_field(&map, "id"),
@@ -441,6 +491,34 @@ mod tests {
     }
 
     #[test]
+    fn twist_stamped_and_topic_type_query() {
+        let v = BaseVelocity {
+            forward: 0.5,
+            lateral: 0.0,
+            yaw_rate: 0.25,
+        };
+        let m = twist_stamped(RosVersion::Ros2, "base_link", T, v);
+        assert_eq!(m["twist"], twist(v));
+        assert_eq!(m["header"]["frame_id"], "base_link");
+        assert_eq!(
+            m["header"]["stamp"],
+            json!({"sec": 1_700_000_000u32, "nanosec": 250_000_000u32})
+        );
+        assert_eq!(
+            twist_stamped(RosVersion::Ros1, "b", T, v)["header"]["seq"],
+            0
+        );
+        assert_eq!(
+            MsgType::TwistStamped.name(RosVersion::Ros1),
+            "geometry_msgs/TwistStamped"
+        );
+        assert_eq!(
+            topic_type_query("q1", "/cmd_vel"),
+            json!({"op":"call_service","id":"q1","service":"/rosapi/topic_type","args":{"topic":"/cmd_vel"}})
+        );
+    }
+
+    #[test]
     fn twist_json() {
         let t = twist(BaseVelocity {
             forward: 0.5,
@@ -517,10 +595,26 @@ mod tests {
             }
         );
         assert_eq!(
-            parse_incoming(r#"{"op":"service_response","values":{}}"#),
-            Ok(Incoming::Other {
-                op: "service_response".into()
+            parse_incoming(
+                r#"{"op":"service_response","id":"q","service":"/rosapi/topic_type","values":{"type":"geometry_msgs/Twist"},"result":true}"#
+            ),
+            Ok(Incoming::ServiceResponse {
+                id: Some("q".into()),
+                result: true,
+                values: json!({"type": "geometry_msgs/Twist"})
             })
+        );
+        assert_eq!(
+            parse_incoming(r#"{"op":"service_response","values":"no service","result":false}"#),
+            Ok(Incoming::ServiceResponse {
+                id: None,
+                result: false,
+                values: json!("no service")
+            })
+        );
+        assert_eq!(
+            parse_incoming(r#"{"op":"png"}"#),
+            Ok(Incoming::Other { op: "png".into() })
         );
     }
 

@@ -13,7 +13,7 @@
 //!    a zero Twist if connected, withdraws the topics and closes the WebSocket.
 
 use super::RobotParts;
-use super::connection::{Connection, Feed, KIND, Spec};
+use super::connection::{Connection, KIND, Need, Spec};
 use crate::backend::{Clock, Detail, Link, Manipulator, MobileBase, Odometry, PoseSource};
 use crate::config::RobotPlan;
 use crate::control::Stamped;
@@ -35,12 +35,7 @@ impl RosRobot {
     /// Starts the connection task of the robot `plan` describes on `handle`. Returns at once;
     /// the connection comes up in the background.
     pub fn connect(handle: &tokio::runtime::Handle, clock: Clock, plan: &RobotPlan) -> RosRobot {
-        let spec = Spec::new(
-            &plan.unit_id,
-            plan.parts,
-            &plan.rosbridge,
-            plan.publish_rate_hz,
-        );
+        let spec = Spec::new(plan);
         RosRobot {
             conn: Arc::new(Connection::start(handle, clock, spec)),
             parts: plan.parts,
@@ -85,12 +80,13 @@ impl RosRobot {
 
     /// The connection alone: up while connected.
     pub fn link(&self, now: f64) -> Link {
-        self.conn.link(None, now)
+        self.conn.link(Need::Connection, now)
     }
 
-    /// The localisation link: up while connected and the pose topic is fresh.
+    /// The localisation link: up while connected and the pose topic (or, localised by
+    /// odometry, the odometry) is fresh and of the right type.
     pub fn pose_link(&self, now: f64) -> Link {
-        self.conn.link(Some(Feed::Pose), now)
+        self.conn.link(Need::Localisation, now)
     }
 
     /// Stops the robot and closes the connection, waiting up to `limit` for the zero Twist and
@@ -122,10 +118,10 @@ impl MobileBase for RosBase {
         }
     }
 
-    /// Up when connected and, if `odom_topic` is set, odometry is fresh.
+    /// Up when connected, the command topic has the expected type at the bridge and, if
+    /// `odom_topic` is set, odometry is fresh.
     fn link(&self, now: f64) -> Link {
-        let need = self.conn.spec.odom_topic.as_ref().map(|_| Feed::Odometry);
-        self.conn.link(need, now)
+        self.conn.link(Need::Base, now)
     }
 
     fn odometry(&self) -> Option<Odometry> {
@@ -162,9 +158,10 @@ impl Manipulator for RosArm {
         self.conn.ee_pose()
     }
 
-    /// Up when connected and an EE pose arrived within `feedback_timeout_s`.
+    /// Up when connected, the EE topics have the expected types at the bridge and an EE pose
+    /// arrived within `feedback_timeout_s`.
     fn link(&self, now: f64) -> Link {
-        self.conn.link(Some(Feed::EePose), now)
+        self.conn.link(Need::Arm, now)
     }
 }
 
@@ -174,24 +171,43 @@ impl Drop for RosArm {
     }
 }
 
-/// Localisation from ROS pose topics (`[localisation] source = "ros"`): base `j` is localised
-/// by the `pose_topic` of its unit's rosbridge section.
+/// Localisation from ROS (`[localisation] source = "ros"`): base `j` is localised by the
+/// `pose_topic` of its unit's rosbridge section, or by its odometry anchored to the world
+/// (`localise_from = "odometry"`), which the link flags as "odometry (drifting)".
 #[derive(Debug)]
 pub struct RosPoses {
     /// Per base, in system order.
     sources: Vec<Arc<Connection>>,
-    /// "N pose topic(s) fresh".
+    /// "N pose topic(s) fresh", or "odometry (drifting): a, b; …".
     fresh: Arc<str>,
+    /// "odometry (drifting): a, b; " when some base is localised by odometry.
+    drifting: Option<Arc<str>>,
 }
 
 impl RosPoses {
-    /// Localisation of base `j` by the pose topic of `robots[j]` (the plan's
+    /// Localisation of base `j` by `robots[j]` (the plan's
     /// [`crate::config::LocalisationPlan::Ros`] assignment; the loader has checked that each
-    /// has a `pose_topic`).
+    /// has a `pose_topic`, or an `odom_topic` and a start pose).
     pub fn new(robots: &[&RosRobot]) -> RosPoses {
+        let (odometry, poses): (Vec<&&RosRobot>, Vec<&&RosRobot>) = robots
+            .iter()
+            .partition(|r| r.conn.spec.odometry_anchor.is_some());
+        let names: Vec<&str> = odometry.iter().map(|r| r.unit_id()).collect();
+        let drifting = (!names.is_empty()).then(|| {
+            format!(
+                "odometry (drifting): {} anchored at their start poses",
+                names.join(", ")
+            )
+        });
+        let fresh = match (&drifting, poses.len()) {
+            (Some(d), 0) => format!("{d}, fresh"),
+            (Some(d), n) => format!("{d}; {n} pose topic(s) fresh"),
+            (None, n) => format!("{n} pose topic(s) fresh"),
+        };
         RosPoses {
             sources: robots.iter().map(|r| Arc::clone(&r.conn)).collect(),
-            fresh: Arc::from(format!("{} pose topic(s) fresh", robots.len())),
+            fresh: Arc::from(fresh),
+            drifting: drifting.map(|d| Arc::from(format!("{d}; "))),
         }
     }
 }
@@ -203,11 +219,12 @@ impl PoseSource for RosPoses {
         }
     }
 
-    /// Up when every pose topic is fresh; otherwise the detail names each failing unit.
+    /// Up when every pose topic (or odometry) is fresh; otherwise the detail names each
+    /// failing unit. Either way it says when odometry localises a base.
     fn link(&self, now: f64) -> Link {
         let mut down = Detail::new();
         for source in &self.sources {
-            let l = source.link(Some(Feed::Pose), now);
+            let l = source.link(Need::Localisation, now);
             if !l.up {
                 if !down.is_empty() {
                     down = down.text("; ");
@@ -220,6 +237,8 @@ impl PoseSource for RosPoses {
         }
         if down.is_empty() {
             Link::up(KIND, &self.fresh)
+        } else if let Some(drifting) = &self.drifting {
+            Link::down(KIND, Detail::new().shared(drifting).append(&down))
         } else {
             Link::down(KIND, down)
         }

@@ -1,8 +1,11 @@
 //! A rosbridge v2 test peer that behaves like the real server: a WebSocket server on 127.0.0.1
-//! that takes advertise/subscribe/publish ops, publishes feedback on subscribed topics, sends no
-//! status frames (like the ROS 1 bridge), silently drops what a bridge of its ROS version would
-//! drop (unknown type names, publish before advertise), and records everything it received. It
-//! can be killed and restarted on the same port.
+//! (or behind TLS) that takes advertise/subscribe/publish ops, publishes feedback on subscribed
+//! topics, sends no status frames (like the ROS 1 bridge), silently drops what a bridge of its
+//! ROS version would drop (unknown type names, publish before advertise, an advertisement or a
+//! subscription of a type other than the one the ROS graph has for the topic), answers rosapi's
+//! `/rosapi/topic_type` from its graph, and records everything it received. It can be killed
+//! and restarted on the same port, refuse a topic's next subscriptions, and stand in for a
+//! base's driver (integrate the velocity commands it gets into odometry).
 
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
@@ -36,17 +39,39 @@ impl Flavour {
         let known: &[&str] = match self {
             Flavour::Ros1 => &[
                 "geometry_msgs/Twist",
+                "geometry_msgs/TwistStamped",
                 "geometry_msgs/PoseStamped",
                 "nav_msgs/Odometry",
             ],
             Flavour::Ros2 => &[
                 "geometry_msgs/msg/Twist",
+                "geometry_msgs/msg/TwistStamped",
                 "geometry_msgs/msg/PoseStamped",
                 "nav_msgs/msg/Odometry",
             ],
         };
         known.contains(&ty)
     }
+
+    fn odometry_type(self) -> &'static str {
+        match self {
+            Flavour::Ros1 => "nav_msgs/Odometry",
+            Flavour::Ros2 => "nav_msgs/msg/Odometry",
+        }
+    }
+}
+
+/// A simulated base behind the peer: the velocity commands on `cmd` move it, and its
+/// odometry (from the origin of its odometry frame) is published on `odom`.
+#[derive(Clone, Debug)]
+struct OdomBase {
+    cmd: String,
+    odom: String,
+    /// x, y, yaw in the odometry frame.
+    pose: [f64; 3],
+    /// The latest command (forward, lateral, yaw rate) and when it came.
+    command: ([f64; 3], Option<Instant>),
+    integrated: Option<Instant>,
 }
 
 /// One op the peer received.
@@ -68,6 +93,15 @@ pub struct PeerState {
     feedback: HashMap<String, String>,
     /// Client topic -> topic on which what the client publishes is echoed (an ideal arm).
     echo: HashMap<String, String>,
+    /// The type the ROS graph has for each topic (drivers' publishers and subscribers, and
+    /// what the client announced).
+    graph: HashMap<String, String>,
+    /// Topic -> how many more of its subscriptions are dropped.
+    refuse: HashMap<String, usize>,
+    /// rosapi answers type queries.
+    rosapi: bool,
+    /// Simulated bases.
+    bases: Vec<OdomBase>,
 }
 
 pub struct Peer {
@@ -76,16 +110,31 @@ pub struct Peer {
     state: Arc<Mutex<PeerState>>,
     publishing: Arc<AtomicBool>,
     tasks: Arc<Mutex<Vec<JoinHandle<()>>>>,
+    tls: Option<tokio_rustls::TlsAcceptor>,
 }
 
 impl Peer {
     pub fn start(rt: &Runtime, flavour: Flavour) -> Peer {
+        Peer::start_with(rt, flavour, None)
+    }
+
+    /// A peer behind TLS with `acceptor` (a `wss://` bridge).
+    pub fn start_with(
+        rt: &Runtime,
+        flavour: Flavour,
+        tls: Option<tokio_rustls::TlsAcceptor>,
+    ) -> Peer {
+        let state = PeerState {
+            rosapi: true,
+            ..PeerState::default()
+        };
         let peer = Peer {
             addr: SocketAddr::from(([127, 0, 0, 1], 0)),
             flavour,
-            state: Arc::default(),
+            state: Arc::new(Mutex::new(state)),
             publishing: Arc::new(AtomicBool::new(true)),
             tasks: Arc::default(),
+            tls,
         };
         peer.listen(rt)
     }
@@ -100,11 +149,12 @@ impl Peer {
             })
             .expect("peer listens");
         self.addr = listener.local_addr().expect("address");
-        let (flavour, state, publishing, tasks) = (
+        let (flavour, state, publishing, tasks, tls) = (
             self.flavour,
             Arc::clone(&self.state),
             Arc::clone(&self.publishing),
             Arc::clone(&self.tasks),
+            self.tls.clone(),
         );
         let accept = rt.spawn(async move {
             while let Ok((tcp, _)) = listener.accept().await {
@@ -113,13 +163,18 @@ impl Peer {
                     s.sessions += 1;
                     s.sessions
                 };
-                let conn = tokio::spawn(serve(
-                    tcp,
-                    session,
-                    flavour,
-                    Arc::clone(&state),
-                    Arc::clone(&publishing),
-                ));
+                let (state, publishing, tls) =
+                    (Arc::clone(&state), Arc::clone(&publishing), tls.clone());
+                let conn = tokio::spawn(async move {
+                    match tls {
+                        None => serve(tcp, session, flavour, state, publishing).await,
+                        Some(tls) => {
+                            if let Ok(stream) = tls.accept(tcp).await {
+                                serve(stream, session, flavour, state, publishing).await;
+                            }
+                        }
+                    }
+                });
                 tasks.lock().expect("tasks").push(conn);
             }
         });
@@ -128,7 +183,46 @@ impl Peer {
     }
 
     pub fn url(&self) -> String {
-        format!("ws://{}", self.addr)
+        match self.tls {
+            None => format!("ws://{}", self.addr),
+            Some(_) => format!("wss://localhost:{}", self.addr.port()),
+        }
+    }
+
+    /// The ROS graph has `topic` as `ty` (a driver publishes or subscribes it so).
+    pub fn set_graph_type(&self, topic: &str, ty: &str) {
+        let mut s = self.state.lock().expect("peer state");
+        s.graph.insert(topic.to_string(), ty.to_string());
+    }
+
+    /// Drops the next `n` subscriptions to `topic` silently (as a bridge that failed them).
+    pub fn refuse_subscriptions(&self, topic: &str, n: usize) {
+        let mut s = self.state.lock().expect("peer state");
+        s.refuse.insert(topic.to_string(), n);
+    }
+
+    /// Whether rosapi answers type queries (a bridge launched without rosapi does not).
+    pub fn set_rosapi(&self, on: bool) {
+        self.state.lock().expect("peer state").rosapi = on;
+    }
+
+    /// A base driver behind the bridge: commands on `cmd` (Twist or TwistStamped, held for
+    /// 0.5 s) move it; its odometry goes out on `odom`, from the origin of its odometry frame.
+    pub fn simulate_base(&self, cmd: &str, odom: &str) {
+        let mut s = self.state.lock().expect("peer state");
+        s.bases.push(OdomBase {
+            cmd: cmd.to_string(),
+            odom: odom.to_string(),
+            pose: [0.0; 3],
+            command: ([0.0; 3], None),
+            integrated: None,
+        });
+    }
+
+    /// The simulated bases' poses in their odometry frames (x, y, yaw).
+    pub fn base_poses(&self) -> Vec<[f64; 3]> {
+        let s = self.state.lock().expect("peer state");
+        s.bases.iter().map(|b| b.pose).collect()
     }
 
     /// Drops the listener and every connection, as when the bridge process dies.
@@ -174,14 +268,59 @@ impl Peer {
     }
 }
 
-async fn serve(
-    tcp: tokio::net::TcpStream,
+/// A base's odometry message.
+fn odometry_json(flavour: Flavour, pose: [f64; 3], v: [f64; 3]) -> String {
+    let stamp = match flavour {
+        Flavour::Ros1 => json!({"secs": 1, "nsecs": 0}),
+        Flavour::Ros2 => json!({"sec": 1, "nanosec": 0}),
+    };
+    let (s, c) = (pose[2] / 2.0).sin_cos();
+    json!({
+        "header": {"stamp": stamp, "frame_id": "odom"},
+        "child_frame_id": "base_link",
+        "pose": {"pose": {"position": {"x": pose[0], "y": pose[1], "z": 0.0},
+                          "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}},
+                 "covariance": vec![0.0; 36]},
+        "twist": {"twist": {"linear": {"x": v[0], "y": v[1], "z": 0.0},
+                            "angular": {"x": 0.0, "y": 0.0, "z": v[2]}},
+                  "covariance": vec![0.0; 36]},
+    })
+    .to_string()
+}
+
+/// Moves every simulated base to now and writes its odometry into the feedback.
+fn integrate(flavour: Flavour, s: &mut PeerState) {
+    let now = Instant::now();
+    let mut out = Vec::new();
+    for b in &mut s.bases {
+        let fresh = b
+            .command
+            .1
+            .is_some_and(|at| now - at < Duration::from_millis(500));
+        let v = if fresh { b.command.0 } else { [0.0; 3] };
+        if let Some(last) = b.integrated {
+            let dt = (now - last).as_secs_f64();
+            let (sin, cos) = b.pose[2].sin_cos();
+            b.pose[0] += (v[0] * cos - v[1] * sin) * dt;
+            b.pose[1] += (v[0] * sin + v[1] * cos) * dt;
+            b.pose[2] += v[2] * dt;
+        }
+        b.integrated = Some(now);
+        out.push((b.odom.clone(), odometry_json(flavour, b.pose, v)));
+    }
+    s.feedback.extend(out);
+}
+
+async fn serve<S>(
+    stream: S,
     session: usize,
     flavour: Flavour,
     state: Arc<Mutex<PeerState>>,
     publishing: Arc<AtomicBool>,
-) {
-    let Ok(ws) = tokio_tungstenite::accept_async(tcp).await else {
+) where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
+    let Ok(ws) = tokio_tungstenite::accept_async(stream).await else {
         return;
     };
     let (mut tx, mut rx) = ws.split();
@@ -199,35 +338,84 @@ async fn serve(
                 let op: Value = serde_json::from_str(text.as_str()).unwrap_or(Value::Null);
                 let topic = op["topic"].as_str().unwrap_or_default().to_string();
                 let ty = op["type"].as_str().unwrap_or_default();
+                let reply = {
+                let mut reply = None;
+                let mut s = state.lock().expect("peer state");
+                // The graph takes a type it has no other for, and refuses one that differs.
+                let fits = |s: &mut PeerState| match s.graph.get(&topic) {
+                    Some(have) => have == ty,
+                    None => {
+                        s.graph.insert(topic.clone(), ty.to_string());
+                        true
+                    }
+                };
                 let delivered = match op["op"].as_str() {
-                    Some("advertise") if flavour.knows(ty) => {
+                    Some("advertise") if flavour.knows(ty) && fits(&mut s) => {
                         advertised.insert(topic.clone());
                         true
                     }
                     Some("subscribe") if flavour.knows(ty) => {
-                        subscribed.insert(topic.clone());
-                        true
+                        let refused = s.refuse.get_mut(&topic).filter(|n| **n > 0);
+                        if let Some(n) = refused {
+                            *n -= 1;
+                            false
+                        } else if fits(&mut s) {
+                            subscribed.insert(topic.clone());
+                            true
+                        } else {
+                            false
+                        }
                     }
                     Some("unadvertise") => advertised.remove(&topic),
                     Some("unsubscribe") => subscribed.remove(&topic),
                     Some("publish") => advertised.contains(&topic) && op["msg"].is_object(),
+                    Some("call_service")
+                        if op["service"] == "/rosapi/topic_type" && s.rosapi =>
+                    {
+                        let asked = op["args"]["topic"].as_str().unwrap_or_default();
+                        let have = s.graph.get(asked).cloned().unwrap_or_default();
+                        reply = Some(json!({"op": "service_response", "id": op["id"],
+                            "service": "/rosapi/topic_type", "values": {"type": have},
+                            "result": true}).to_string());
+                        true
+                    }
                     _ => false,
                 };
-                let mut s = state.lock().expect("peer state");
-                if delivered
-                    && op["op"] == "publish"
-                    && let Some(to) = s.echo.get(&topic).cloned()
-                {
-                    s.feedback.insert(to, op["msg"].to_string());
+                if delivered && op["op"] == "publish" {
+                    if let Some(to) = s.echo.get(&topic).cloned() {
+                        s.feedback.insert(to, op["msg"].to_string());
+                    }
+                    let msg = &op["msg"];
+                    let twist = if msg["twist"].is_object() { &msg["twist"] } else { msg };
+                    let num = |v: &Value| v.as_f64().unwrap_or(0.0);
+                    let v = [
+                        num(&twist["linear"]["x"]),
+                        num(&twist["linear"]["y"]),
+                        num(&twist["angular"]["z"]),
+                    ];
+                    for b in s.bases.iter_mut().filter(|b| b.cmd == topic) {
+                        b.command = (v, Some(Instant::now()));
+                    }
                 }
                 s.log.push(Rec { session, op, at: Instant::now(), delivered });
+                reply
+                };
+                if let Some(r) = reply
+                    && tx.send(Message::text(r)).await.is_err()
+                {
+                    return;
+                }
             }
             _ = tick.tick() => {
                 if !publishing.load(Ordering::SeqCst) {
                     continue;
                 }
                 let frames: Vec<String> = {
-                    let s = state.lock().expect("peer state");
+                    let mut s = state.lock().expect("peer state");
+                    integrate(flavour, &mut s);
+                    for b in s.bases.clone() {
+                        s.graph.entry(b.odom).or_insert_with(|| flavour.odometry_type().into());
+                    }
                     subscribed
                         .iter()
                         .filter_map(|t| {

@@ -4,7 +4,7 @@
 use super::command::Cmd;
 use super::state::lock;
 use super::task::Task;
-use super::{Feed, Spec, State};
+use super::{Need, Spec, State};
 use crate::backend::{Clock, Link, Odometry};
 use crate::control::Stamped;
 use crate::geometry::{BaseVelocity, Iso};
@@ -57,13 +57,20 @@ impl Connection {
         }
     }
 
-    /// Hands the latest base velocity to the task (never blocks on the network).
+    /// Hands the latest base velocity to the task (never blocks on the network). A change to
+    /// or from zero wakes the task, which publishes it at once; otherwise the task republishes
+    /// the latest value at its publish rate.
     pub fn set_velocity(&self, velocity: BaseVelocity) {
-        self.base_tx.send_replace(Some(Cmd {
+        let cmd = Cmd {
             value: velocity,
             stamp: self.clock.now(),
             closing: false,
-        }));
+        };
+        self.base_tx.send_if_modified(|slot| {
+            let edge = slot.is_none_or(|old| old.value.is_zero() != velocity.is_zero());
+            *slot = Some(cmd);
+            edge
+        });
     }
 
     /// Hands the latest EE target to the task.
@@ -98,8 +105,8 @@ impl Connection {
         lock(&self.state).clone()
     }
 
-    /// The link at `now`, depending on `need` (see [`State::link`]).
-    pub fn link(&self, need: Option<Feed>, now: f64) -> Link {
+    /// The link at `now` for `need` (see [`State::link`]).
+    pub fn link(&self, need: Need, now: f64) -> Link {
         lock(&self.state).link(&self.spec, need, now)
     }
 
@@ -113,9 +120,15 @@ impl Connection {
         lock(&self.state).odom.latest
     }
 
-    /// Latest localisation pose.
+    /// Latest localisation pose (`world_from_body`): the pose topic's, or with odometry
+    /// localisation the anchored odometry.
     pub fn pose(&self) -> Option<Stamped> {
-        lock(&self.state).pose.latest
+        let state = lock(&self.state);
+        if self.spec.odometry_anchor.is_some() {
+            state.odom_pose
+        } else {
+            state.pose.latest
+        }
     }
 
     /// Asks the task to stop (zero Twist, unadvertise, close) without waiting.

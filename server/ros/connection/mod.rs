@@ -1,10 +1,14 @@
 //! One robot's rosbridge connection: a background task that keeps one WebSocket to the robot's
 //! bridge open, and the shared state through which the control loop talks to it.
 //!
-//! The task connects (TCP_NODELAY set), advertises the command topics, subscribes to the
-//! feedback topics, then publishes the latest command at the publish rate and records the
-//! feedback it receives, stamped with the shared [`Clock`] at receipt. On any failure it waits
-//! (exponential backoff) and does it all again. Commands reach it through [`watch`] slots that
+//! The task connects (TCP_NODELAY set; TLS for `wss://`), advertises the command topics,
+//! subscribes to the feedback topics and asks rosapi (`/rosapi/topic_type`) the type the ROS
+//! graph has for each; then it publishes the latest command at the publish rate — and a base
+//! command that changes to or from zero at once — and records the feedback it receives, stamped
+//! with the shared [`Clock`] at receipt. A topic whose type differs from the expected one, or
+//! whose announcement the bridge refused, fails its part's link with the reason and is
+//! announced again with backoff; so is a feed that stays silent. On any connection failure the
+//! task waits (exponential backoff) and does it all again. Commands reach it through [`watch`] slots that
 //! hold only the latest value: nothing is queued, so nothing stale is sent after a reconnect —
 //! a command set before the current session started is never published, and a command older
 //! than the stale limit (the loop stopped calling) is replaced by one stop (zero Twist for a
@@ -32,8 +36,8 @@ mod task;
 mod websocket;
 
 pub use control_end::Connection;
-pub use spec::{Feed, Spec};
-pub use state::{FeedState, Phase, State};
+pub use spec::{Feed, Spec, TopicId};
+pub use state::{FeedState, Need, Phase, State, TopicState, TopicStatus};
 
 /// The [`Link::kind`](crate::backend::Link::kind) of every rosbridge link.
 pub const KIND: &str = "rosbridge";

@@ -1,11 +1,14 @@
-//! What one connection serves ([`Spec`], resolved once from the unit's config), the feedback
-//! streams a link can depend on ([`Feed`]), and the rosbridge ops a session sends: advertise and
-//! subscribe, publish, unsubscribe and unadvertise.
+//! What one connection serves ([`Spec`], resolved once from the unit's plan), the topics it uses
+//! ([`TopicId`]) and the feedback streams a link can depend on ([`Feed`]), and the rosbridge
+//! ops a session sends: advertise and subscribe, the rosapi type queries, publish, unsubscribe
+//! and unadvertise.
 
+use crate::config::{CmdVelType, OdometryAnchor, RobotPlan};
 use crate::geometry::{BaseVelocity, Iso};
+use crate::ros::RosVersion;
 use crate::ros::protocol::{self, MsgType, RosTime};
-use crate::ros::{RobotParts, RosVersion, RosbridgeConfig};
 use serde_json::Value;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -24,8 +27,14 @@ pub struct Spec {
     pub url: String,
     /// ROS version of the bridge.
     pub version: RosVersion,
-    /// Base command topic (geometry_msgs/Twist), when the unit has a base.
+    /// The CA file to trust besides the built-in roots, for a `wss://` bridge.
+    pub ca_file: Option<PathBuf>,
+    /// Base command topic (geometry_msgs/Twist or TwistStamped), when the unit has a base.
     pub cmd_vel_topic: Option<String>,
+    /// The message type of `cmd_vel_topic`.
+    pub cmd_vel_type: CmdVelType,
+    /// `header.frame_id` of TwistStamped commands.
+    pub cmd_vel_frame: String,
     /// EE target topic (geometry_msgs/PoseStamped), when the unit has an arm.
     pub ee_target_topic: Option<String>,
     /// EE feedback topic (geometry_msgs/PoseStamped), when the unit has an arm.
@@ -34,6 +43,8 @@ pub struct Spec {
     pub odom_topic: Option<String>,
     /// World-frame localisation topic (geometry_msgs/PoseStamped), optional.
     pub pose_topic: Option<String>,
+    /// With odometry localisation: how the odometry is anchored to the world.
+    pub odometry_anchor: Option<OdometryAnchor>,
     /// `frame_id` of EE targets and expected of EE feedback.
     pub mount_frame: String,
     /// Feedback older than this marks the link down, seconds.
@@ -65,51 +76,60 @@ pub(crate) struct LinkTexts {
     pub waiting: [Option<Arc<str>>; 3],
     /// Per feed: "no FEED on TOPIC for ".
     pub missing: [Option<Arc<str>>; 3],
+    /// Per topic (indexed by [`TopicId::index`]): "connected to URL, asking rosapi the type of
+    /// TOPIC".
+    pub checking: [Option<Arc<str>>; 5],
 }
 
 impl LinkTexts {
-    /// The texts of unit `unit` on bridge `url`, with the topic of each feed it subscribes.
-    fn new(unit: &str, url: &str, topics: [Option<&str>; 3]) -> LinkTexts {
+    /// The texts of unit `unit` on bridge `url`, with the name of each topic it uses
+    /// (indexed by [`TopicId::index`]).
+    fn new(unit: &str, url: &str, topics: [Option<&str>; 5]) -> LinkTexts {
         let connected = format!("connected to {url}");
         let per_feed = |make: &dyn Fn(Feed, &str) -> String| {
-            Feed::ALL.map(|f| topics[f.index()].map(|t| Arc::from(make(f, t))))
+            Feed::ALL.map(|f| topics[TopicId::Feed(f).index()].map(|t| Arc::from(make(f, t))))
         };
         LinkTexts {
             unit: Arc::from(unit),
             connecting: Arc::from(format!("connecting to {url}")),
             waiting: per_feed(&|f, t| format!("{connected}, waiting for {} on {t}", f.label())),
             missing: per_feed(&|f, t| format!("no {} on {t} for ", f.label())),
+            checking: topics.map(|t| {
+                t.map(|t| Arc::from(format!("{connected}, asking rosapi the type of {t}")))
+            }),
             connected: Arc::from(connected),
         }
     }
 }
 
 impl Spec {
-    /// Resolves a validated config section; topics for parts the unit lacks are dropped.
-    pub fn new(
-        unit_id: &str,
-        parts: RobotParts,
-        config: &RosbridgeConfig,
-        publish_rate_hz: f64,
-    ) -> Self {
-        let period = 1.0 / publish_rate_hz;
+    /// Resolves a robot's plan; topics for parts the unit lacks are dropped.
+    pub fn new(plan: &RobotPlan) -> Self {
+        let (unit_id, parts, config) = (&plan.unit_id, plan.parts, &plan.rosbridge);
+        let period = 1.0 / plan.publish_rate_hz;
         let ee_pose_topic = config.ee_pose_topic.clone().filter(|_| parts.arm);
-        let feed_topics = [
+        let topics = [
+            config.cmd_vel_topic.as_deref().filter(|_| parts.base),
+            config.ee_target_topic.as_deref().filter(|_| parts.arm),
             ee_pose_topic.as_deref(),
             config.odom_topic.as_deref(),
             config.pose_topic.as_deref(),
         ];
         Spec {
-            texts: LinkTexts::new(unit_id, &config.url, feed_topics),
+            texts: LinkTexts::new(unit_id, &config.url, topics),
             unit: unit_id.to_string(),
             url: config.url.clone(),
+            ca_file: plan.ca_file.clone(),
             version: config.ros_version,
             cmd_vel_topic: config.cmd_vel_topic.clone().filter(|_| parts.base),
+            cmd_vel_type: config.cmd_vel_type,
+            cmd_vel_frame: config.cmd_vel_frame.clone().unwrap_or_default(),
             ee_target_topic: config.ee_target_topic.clone().filter(|_| parts.arm),
             ee_pose_topic,
             odom_topic: config.odom_topic.clone(),
             pose_topic: config.pose_topic.clone(),
-            mount_frame: config.mount_frame_for(unit_id),
+            odometry_anchor: plan.odometry_anchor.filter(|_| parts.base),
+            mount_frame: plan.mount_frame.clone(),
             feedback_timeout_s: config.feedback_timeout_s,
             throttle_ms: config.throttle_ms,
             publish_period: Duration::from_secs_f64(period),
@@ -127,61 +147,116 @@ impl Spec {
         }
     }
 
+    /// The name of topic `id`, when this connection uses it.
+    pub(super) fn topic_name(&self, id: TopicId) -> Option<&str> {
+        match id {
+            TopicId::CmdVel => self.cmd_vel_topic.as_deref(),
+            TopicId::EeTarget => self.ee_target_topic.as_deref(),
+            TopicId::Feed(f) => self.topic(f),
+        }
+    }
+
+    /// The type the bridge must have for topic `id`.
+    pub(super) fn topic_type(&self, id: TopicId) -> &'static str {
+        let ty = match id {
+            TopicId::CmdVel => match self.cmd_vel_type {
+                CmdVelType::Twist => MsgType::Twist,
+                CmdVelType::TwistStamped => MsgType::TwistStamped,
+            },
+            TopicId::EeTarget => MsgType::PoseStamped,
+            TopicId::Feed(f) => f.msg_type(),
+        };
+        ty.name(self.version)
+    }
+
+    /// The feed that localises the base: odometry when anchored, else the pose topic.
+    pub(super) fn localisation_feed(&self) -> Feed {
+        if self.odometry_anchor.is_some() {
+            Feed::Odometry
+        } else {
+            Feed::Pose
+        }
+    }
+
     fn id(&self, op: &str, topic: &str) -> String {
         format!("{op}:{}:{topic}", self.unit)
     }
 
-    /// The advertise and subscribe ops that open a session, in order.
+    /// The id of the rosapi type query of `topic`.
+    pub(super) fn query_id(&self, topic: &str) -> String {
+        self.id("topic_type", topic)
+    }
+
+    /// The topic a query id asks about.
+    pub(super) fn queried<'a>(&self, id: &'a str) -> Option<&'a str> {
+        id.strip_prefix("topic_type:")?
+            .strip_prefix(self.unit.as_str())?
+            .strip_prefix(':')
+    }
+
+    /// The op that announces topic `id` (advertise or subscribe), when it is used.
+    pub(super) fn announce_op(&self, id: TopicId) -> Option<Value> {
+        let t = self.topic_name(id)?;
+        let ty = self.topic_type(id);
+        Some(match id {
+            TopicId::CmdVel | TopicId::EeTarget => {
+                protocol::advertise(&self.id("advertise", t), t, ty)
+            }
+            TopicId::Feed(_) => protocol::subscribe(
+                &self.id("subscribe", t),
+                t,
+                ty,
+                self.throttle_ms,
+                QUEUE_LENGTH,
+            ),
+        })
+    }
+
+    /// The op that withdraws topic `id` (unadvertise or unsubscribe), when it is used.
+    pub(super) fn withdraw_op(&self, id: TopicId) -> Option<Value> {
+        let t = self.topic_name(id)?;
+        Some(match id {
+            TopicId::CmdVel | TopicId::EeTarget => {
+                protocol::unadvertise(&self.id("advertise", t), t)
+            }
+            TopicId::Feed(_) => protocol::unsubscribe(&self.id("subscribe", t), t),
+        })
+    }
+
+    /// The rosapi query of topic `id`'s type, when it is used.
+    pub(super) fn query_op(&self, id: TopicId) -> Option<Value> {
+        let t = self.topic_name(id)?;
+        Some(protocol::topic_type_query(&self.query_id(t), t))
+    }
+
+    /// The advertise and subscribe ops that open a session, in order, then the type queries.
     pub fn announce_ops(&self) -> Vec<Value> {
-        let v = self.version;
-        let mut ops = Vec::new();
-        let advertised = [
-            (&self.cmd_vel_topic, MsgType::Twist),
-            (&self.ee_target_topic, MsgType::PoseStamped),
-        ];
-        for (topic, ty) in advertised {
-            if let Some(t) = topic {
-                ops.push(protocol::advertise(&self.id("advertise", t), t, ty.name(v)));
-            }
-        }
-        for feed in [Feed::EePose, Feed::Odometry, Feed::Pose] {
-            if let Some(t) = self.topic(feed) {
-                ops.push(protocol::subscribe(
-                    &self.id("subscribe", t),
-                    t,
-                    feed.msg_type().name(v),
-                    self.throttle_ms,
-                    QUEUE_LENGTH,
-                ));
-            }
-        }
+        let mut ops: Vec<Value> = TopicId::ALL
+            .iter()
+            .filter_map(|id| self.announce_op(*id))
+            .collect();
+        ops.extend(TopicId::ALL.iter().filter_map(|id| self.query_op(*id)));
         ops
     }
 
     /// The unsubscribe and unadvertise ops that close a session.
     pub(super) fn farewell_ops(&self) -> Vec<Value> {
-        let mut ops = Vec::new();
-        for feed in [Feed::EePose, Feed::Odometry, Feed::Pose] {
-            if let Some(t) = self.topic(feed) {
-                ops.push(protocol::unsubscribe(&self.id("subscribe", t), t));
-            }
-        }
-        for t in [&self.cmd_vel_topic, &self.ee_target_topic]
-            .into_iter()
-            .flatten()
-        {
-            ops.push(protocol::unadvertise(&self.id("advertise", t), t));
-        }
-        ops
+        TopicId::ALL
+            .iter()
+            .rev()
+            .filter_map(|id| self.withdraw_op(*id))
+            .collect()
     }
 
     pub(super) fn twist_op(&self, v: BaseVelocity) -> Option<Value> {
         let t = self.cmd_vel_topic.as_deref()?;
-        Some(protocol::publish(
-            &self.id("publish", t),
-            t,
-            protocol::twist(v),
-        ))
+        let msg = match self.cmd_vel_type {
+            CmdVelType::Twist => protocol::twist(v),
+            CmdVelType::TwistStamped => {
+                protocol::twist_stamped(self.version, &self.cmd_vel_frame, RosTime::now(), v)
+            }
+        };
+        Some(protocol::publish(&self.id("publish", t), t, msg))
     }
 
     pub(super) fn target_op(&self, mount_from_ee: &Iso) -> Option<Value> {
@@ -193,6 +268,42 @@ impl Spec {
             mount_from_ee,
         );
         Some(protocol::publish(&self.id("publish", t), t, msg))
+    }
+}
+
+/// A topic a connection uses: one of its two command topics or a feedback stream.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TopicId {
+    /// The base's velocity commands (advertised).
+    CmdVel,
+    /// The arm's EE targets (advertised).
+    EeTarget,
+    /// A feedback stream (subscribed).
+    Feed(Feed),
+}
+
+impl TopicId {
+    /// Every topic, in [`TopicId::index`] order: advertised first, then subscribed.
+    pub(super) const ALL: [TopicId; 5] = [
+        TopicId::CmdVel,
+        TopicId::EeTarget,
+        TopicId::Feed(Feed::EePose),
+        TopicId::Feed(Feed::Odometry),
+        TopicId::Feed(Feed::Pose),
+    ];
+
+    /// Position in [`TopicId::ALL`].
+    pub(super) fn index(self) -> usize {
+        match self {
+            TopicId::CmdVel => 0,
+            TopicId::EeTarget => 1,
+            TopicId::Feed(f) => 2 + f.index(),
+        }
+    }
+
+    /// Whether the console publishes on it.
+    pub(super) fn advertised(self) -> bool {
+        !matches!(self, TopicId::Feed(_))
     }
 }
 

@@ -1,9 +1,12 @@
 //! The state a connection's task shares with the control loop ([`State`]: phase, latest
-//! feedback, bridge status) and the link's health judged from it ([`State::link`]).
+//! feedback, what the bridge said of each topic, bridge status) and the link's health judged
+//! from it ([`State::link`]).
 
+use super::spec::TopicId;
 use super::{Feed, KIND, Spec};
 use crate::backend::{Detail, Link, Odometry};
 use crate::control::Stamped;
+use crate::geometry::Iso;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 /// Where the connection is.
@@ -90,6 +93,46 @@ impl<T> FeedState<T> {
     }
 }
 
+/// What is known of one topic at the bridge in this session.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum TopicStatus {
+    /// Not used by this connection, or not announced yet.
+    #[default]
+    Unknown,
+    /// Announced; rosapi has been asked its type, no answer yet (until this controller time).
+    Checking {
+        /// When the question counts as unanswered.
+        deadline: f64,
+    },
+    /// rosapi confirmed the type.
+    Verified,
+    /// rosapi could not be asked (not running, or it failed): the type is taken on trust.
+    Unverified,
+    /// A feed rosapi knows no publisher (nor subscriber) of: it stays silent until one appears.
+    NoPublisher,
+    /// The topic cannot be used: the sentence says why (prepared on the task, as the reason
+    /// changes), and the task announces it again at `retry_at`.
+    Failed {
+        /// "/cmd_vel: topic type mismatch: expected …, the bridge has …".
+        reason: Arc<str>,
+        /// Controller time of the next announcement.
+        retry_at: f64,
+    },
+}
+
+/// One topic's standing and its retry pacing.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TopicState {
+    /// What the bridge said of it.
+    pub status: TopicStatus,
+    /// The next wait before re-announcing it, seconds (doubles up to `reconnect_max_s`).
+    pub backoff: f64,
+    /// A feed: controller time of its latest (re)subscription.
+    pub subscribed: f64,
+    /// A feed: controller time of the next re-subscription while it stays silent.
+    pub resubscribe_at: Option<f64>,
+}
+
 /// Everything the task shares with the control loop.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State {
@@ -104,6 +147,15 @@ pub struct State {
     /// Controller time and text of the latest error or warning from the bridge in this session
     /// (a status op, an undecodable frame).
     pub bridge_status: Option<(f64, Arc<str>)>,
+    /// Per topic ([`TopicId::index`]): what the bridge said of it in this session.
+    pub topics: [TopicState; 5],
+    /// Why topic types could not be verified in this session, when they could not.
+    pub types_unverified: Option<Arc<str>>,
+    /// Odometry localisation: `world_from_odom`, fixed by the first odometry message (kept
+    /// across reconnections: the driver's odometry frame outlives the bridge connection).
+    pub odom_anchor: Option<Iso>,
+    /// Odometry localisation: the latest anchored pose (`world_from_body`).
+    pub odom_pose: Option<Stamped>,
 }
 
 impl Default for State {
@@ -114,11 +166,33 @@ impl Default for State {
             odom: FeedState::default(),
             pose: FeedState::default(),
             bridge_status: None,
+            topics: Default::default(),
+            types_unverified: None,
+            odom_anchor: None,
+            odom_pose: None,
         }
     }
 }
 
+/// What a link stands for: the connection alone, or one of the robot's capabilities.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Need {
+    /// The WebSocket alone.
+    Connection,
+    /// The base: its command topic, and its odometry when it has an `odom_topic`.
+    Base,
+    /// The arm: its EE target topic and its EE feedback.
+    Arm,
+    /// Localisation: the pose topic, or the odometry when the base is localised by it.
+    Localisation,
+}
+
 impl State {
+    /// Controller time the latest valid message of `feed` arrived.
+    pub(super) fn feed_received(&self, feed: Feed) -> Option<f64> {
+        self.feed_times(feed).0
+    }
+
     fn feed_times(&self, feed: Feed) -> (Option<f64>, Option<&(f64, Arc<str>)>) {
         match feed {
             Feed::EePose => (self.ee.received, self.ee.last_rejection.as_ref()),
@@ -127,12 +201,19 @@ impl State {
         }
     }
 
-    /// The link as seen at `now`: up only when connected and, if `need` names a feed, that
-    /// feed delivered a valid message in this session within the feedback timeout.
+    /// The state of topic `id`.
+    pub(super) fn topic(&self, id: TopicId) -> &TopicState {
+        &self.topics[id.index()]
+    }
+
+    /// The link as seen at `now` for `need`: up only when connected, no topic it depends on
+    /// has failed (a type mismatch, a refused announcement) or is still being checked (an
+    /// advertised one), and the feed it depends on delivered a valid message in this session
+    /// within the feedback timeout.
     ///
     /// Runs on the control loop every tick: the detail is assembled from the spec's prepared
-    /// texts and numbers, never formatted here (see [`Detail`]).
-    pub fn link(&self, spec: &Spec, need: Option<Feed>, now: f64) -> Link {
+    /// texts, the reasons the task prepared and numbers, never formatted here (see [`Detail`]).
+    pub fn link(&self, spec: &Spec, need: Need, now: f64) -> Link {
         let texts = &spec.texts;
         let since = match &self.phase {
             Phase::Connecting => return Link::down(KIND, &texts.connecting),
@@ -147,14 +228,58 @@ impl State {
             Phase::Closed => return Link::down(KIND, "closed"),
             Phase::Connected { since } => *since,
         };
-        let Some(feed) = need.filter(|f| spec.topic(*f).is_some()) else {
-            return Link::up(KIND, &texts.connected);
+        let (commands, feed) = match need {
+            Need::Connection => (None, None),
+            Need::Base => (
+                Some(TopicId::CmdVel),
+                spec.odom_topic.as_ref().map(|_| Feed::Odometry),
+            ),
+            Need::Arm => (Some(TopicId::EeTarget), Some(Feed::EePose)),
+            Need::Localisation => (None, Some(spec.localisation_feed())),
+        };
+        let feed = feed.filter(|f| spec.topic(*f).is_some());
+        let used = [commands, feed.map(TopicId::Feed)];
+        for id in used.into_iter().flatten() {
+            match &self.topic(id).status {
+                TopicStatus::Failed { reason, retry_at } => {
+                    let again = if id.advertised() {
+                        " (advertising again in "
+                    } else {
+                        " (subscribing again in "
+                    };
+                    let detail = Detail::new()
+                        .shared(reason)
+                        .text(again)
+                        .number((retry_at - now).max(0.0), 1)
+                        .text(" s)");
+                    return Link::down(KIND, detail);
+                }
+                TopicStatus::Checking { .. } if id.advertised() => {
+                    let checking = texts.checking[id.index()].clone().unwrap_or_default();
+                    return Link::down(KIND, &checking);
+                }
+                _ => {}
+            }
+        }
+        let up = || match &self.types_unverified {
+            Some(why) if commands.is_some() || feed.is_some() => Link::up(
+                KIND,
+                Detail::new()
+                    .shared(&texts.connected)
+                    .text(" (")
+                    .shared(why)
+                    .text(")"),
+            ),
+            _ => Link::up(KIND, &texts.connected),
+        };
+        let Some(feed) = feed else {
+            return up();
         };
         let (received, rejection) = self.feed_times(feed);
         let received = received.filter(|t| *t >= since);
         let age = now - received.unwrap_or(since);
         if received.is_some() && age <= spec.feedback_timeout_s {
-            return Link::up(KIND, &texts.connected);
+            return up();
         }
         let prepared = |t: &[Option<Arc<str>>; 3]| t[feed.index()].clone().unwrap_or_default();
         let mut detail = if received.is_none() && age <= spec.feedback_timeout_s {
@@ -177,6 +302,16 @@ impl State {
             && received.is_none_or(|r| *t > r)
         {
             detail = detail.text(" (bridge: ").shared(s).text(")");
+        }
+        let topic = self.topic(TopicId::Feed(feed));
+        if topic.status == TopicStatus::NoPublisher {
+            detail = detail.text(" (rosapi knows no publisher of it)");
+        }
+        if let Some(at) = topic.resubscribe_at {
+            detail = detail
+                .text(" (subscribing again in ")
+                .number((at - now).max(0.0), 1)
+                .text(" s)");
         }
         Link::down(KIND, detail)
     }

@@ -3,8 +3,9 @@
 //! backoff) and do it all again; on shutdown, stop the base, withdraw the topics and close.
 
 use super::command::{Cmd, Outlet, due};
-use super::state::lock;
-use super::websocket::{SEND_TIMEOUT, Ws, describe, dial, send, send_op};
+use super::spec::TopicId;
+use super::state::{TopicState, TopicStatus, lock};
+use super::websocket::{SEND_TIMEOUT, Ws, describe, dial, send, send_op, tls_config};
 use super::{Phase, Spec, State};
 use crate::backend::Clock;
 use crate::geometry::{BaseVelocity, Iso};
@@ -26,6 +27,11 @@ const KEEPALIVE: Duration = Duration::from_secs(1);
 const SILENCE_LIMIT_S: f64 = 5.0;
 /// A session that lasted this long, seconds, resets the reconnection backoff.
 const STABLE_SESSION_S: f64 = 1.0;
+/// How long rosapi has to answer a type query, seconds; after that the type is taken on trust
+/// (a bridge launched without rosapi) and the link says it is not verified.
+pub(super) const VERIFY_TIMEOUT_S: f64 = 2.0;
+/// Period of the topic upkeep: unanswered queries, retries of failed topics, silent feeds.
+const UPKEEP: Duration = Duration::from_millis(50);
 
 /// How a session ended.
 enum End {
@@ -64,10 +70,20 @@ impl Task {
         let mut backoff = self.spec.reconnect_min_s;
         // Log the first failure after a success at `warn`, repeats at `debug`.
         let mut failing = false;
+        let tls = if url.starts_with("wss://") {
+            tls_config(self.spec.ca_file.as_deref()).map(Some)
+        } else {
+            Ok(None)
+        };
         loop {
             self.set_phase(Phase::Connecting);
             let dialled = tokio::select! {
-                r = dial(&url) => r,
+                r = async {
+                    match &tls {
+                        Ok(tls) => dial(&url, tls.clone()).await,
+                        Err(e) => Err(e.clone()),
+                    }
+                } => r,
                 _ = shutdown_requested(&mut self.shutdown_rx) => break,
             };
             let error = match dialled {
@@ -122,6 +138,20 @@ impl Task {
             let mut state = lock(&self.state);
             state.phase = Phase::Connected { since };
             state.bridge_status = None;
+            state.types_unverified = None;
+            for id in TopicId::ALL {
+                state.topics[id.index()] = TopicState {
+                    status: match self.spec.topic_name(id) {
+                        Some(_) => TopicStatus::Checking {
+                            deadline: since + VERIFY_TIMEOUT_S,
+                        },
+                        None => TopicStatus::Unknown,
+                    },
+                    backoff: self.spec.reconnect_min_s,
+                    subscribed: since,
+                    resubscribe_at: None,
+                };
+            }
         }
         info!(unit = %self.spec.unit, "connected to rosbridge at {}", self.spec.url);
         let end = self.serve(&mut sink, &mut stream, since).await;
@@ -141,22 +171,48 @@ impl Task {
         publish.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut keepalive = tokio::time::interval(KEEPALIVE);
         keepalive.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        let mut upkeep = tokio::time::interval(UPKEEP);
+        upkeep.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut heard = since;
         let mut base_outlet = Outlet::default();
         let mut arm_outlet = Outlet::default();
+        // Commands set before this session are never sent: the first change counts from here.
+        self.base_rx.mark_unchanged();
         loop {
             tokio::select! {
                 _ = shutdown_requested(&mut self.shutdown_rx) => return End::Shutdown,
+                changed = self.base_rx.changed() => {
+                    if changed.is_err() {
+                        // The control end is gone: that is a shutdown.
+                        return End::Shutdown;
+                    }
+                    // A base command changed to or from zero: out at once, not at the next
+                    // period.
+                    let base = *self.base_rx.borrow_and_update();
+                    let now = self.clock.now();
+                    if let Some(op) = self.base_due(base, since, now, &mut base_outlet)
+                        && let Err(e) = send_op(sink, &op).await
+                    {
+                        return End::Lost(e);
+                    }
+                }
                 _ = publish.tick() => {
                     let now = self.clock.now();
                     let stale = self.spec.stale_s;
                     let base = *self.base_rx.borrow();
                     let arm = *self.arm_rx.borrow();
-                    let twist = due(base, since, now, stale, Some(BaseVelocity::ZERO), &mut base_outlet)
-                        .and_then(|v| self.spec.twist_op(v));
+                    let twist = self.base_due(base, since, now, &mut base_outlet);
                     let target = due(arm, since, now, stale, None, &mut arm_outlet)
+                        .filter(|_| self.usable(TopicId::EeTarget))
                         .and_then(|p| self.spec.target_op(&p));
                     for op in [twist, target].into_iter().flatten() {
+                        if let Err(e) = send_op(sink, &op).await {
+                            return End::Lost(e);
+                        }
+                    }
+                }
+                _ = upkeep.tick() => {
+                    for op in self.upkeep(since, self.clock.now()) {
                         if let Err(e) = send_op(sink, &op).await {
                             return End::Lost(e);
                         }
@@ -189,6 +245,103 @@ impl Task {
                 }
             }
         }
+    }
+
+    /// The Twist (or TwistStamped) op due for the base's slot now, if any: nothing while its
+    /// topic has failed (the bridge would drop it, or log an error for each).
+    fn base_due(
+        &self,
+        slot: Option<Cmd<BaseVelocity>>,
+        since: f64,
+        now: f64,
+        outlet: &mut Outlet,
+    ) -> Option<Value> {
+        let stop = Some(BaseVelocity::ZERO);
+        due(slot, since, now, self.spec.stale_s, stop, outlet)
+            .filter(|_| self.usable(TopicId::CmdVel))
+            .and_then(|v| self.spec.twist_op(v))
+    }
+
+    /// Whether commands on topic `id` can arrive (it has not failed).
+    fn usable(&self, id: TopicId) -> bool {
+        !matches!(
+            lock(&self.state).topic(id).status,
+            TopicStatus::Failed { .. }
+        )
+    }
+
+    /// The topic upkeep at `now`: a type query unanswered in time leaves the type unverified;
+    /// a failed topic is announced again when its retry is due; a feed silent for longer than
+    /// the feedback timeout is subscribed again, with backoff. Returns the ops to send.
+    fn upkeep(&self, since: f64, now: f64) -> Vec<Value> {
+        let spec = &self.spec;
+        let mut ops = Vec::new();
+        let mut state = lock(&self.state);
+        for id in TopicId::ALL {
+            let Some(name) = spec.topic_name(id) else {
+                continue;
+            };
+            let received = match id {
+                TopicId::Feed(f) => state.feed_received(f).filter(|t| *t >= since),
+                _ => None,
+            };
+            let max_backoff = spec.reconnect_max_s;
+            let mut unverified = false;
+            let t = &mut state.topics[id.index()];
+            let again = match t.status {
+                TopicStatus::Checking { deadline } if now > deadline => {
+                    t.status = TopicStatus::Unverified;
+                    unverified = true;
+                    false
+                }
+                TopicStatus::Failed { retry_at, .. } => now >= retry_at,
+                _ => false,
+            };
+            let mut resubscribe = false;
+            if let TopicId::Feed(_) = id
+                && !matches!(t.status, TopicStatus::Failed { .. })
+            {
+                let last = received.unwrap_or(t.subscribed).max(t.subscribed);
+                if now - last <= spec.feedback_timeout_s {
+                    t.resubscribe_at = None;
+                    if received.is_some() {
+                        t.backoff = spec.reconnect_min_s;
+                    }
+                } else {
+                    match t.resubscribe_at {
+                        None => {
+                            t.resubscribe_at = Some(now + t.backoff);
+                            t.backoff = (t.backoff * 2.0).min(max_backoff);
+                        }
+                        Some(at) if now >= at => resubscribe = true,
+                        Some(_) => {}
+                    }
+                }
+            }
+            if again || resubscribe {
+                debug!(unit = %spec.unit, "announcing {name} again");
+                ops.extend(spec.withdraw_op(id));
+                ops.extend(spec.announce_op(id));
+                ops.extend(spec.query_op(id));
+                t.subscribed = now;
+                t.resubscribe_at = None;
+                if again {
+                    t.status = TopicStatus::Checking {
+                        deadline: now + VERIFY_TIMEOUT_S,
+                    };
+                }
+            }
+            if unverified && state.types_unverified.is_none() {
+                let why = format!(
+                    "topic types not verified: {} did not answer within {VERIFY_TIMEOUT_S} s \
+                     (is rosapi running?)",
+                    crate::ros::protocol::TOPIC_TYPE_SERVICE
+                );
+                warn!(unit = %spec.unit, "rosbridge at {}: {why}", spec.url);
+                state.types_unverified = Some(Arc::from(why));
+            }
+        }
+        ops
     }
 
     /// Leaves cleanly: stops the base, withdraws the topics, closes. Errors only end it early.

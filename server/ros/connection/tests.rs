@@ -3,7 +3,8 @@
 
 use super::command::{Cmd, Outlet, due};
 use super::spec::STALE_MIN_S;
-use super::{Feed, Phase, Spec, State};
+use super::{Need, Phase, Spec, State, TopicId, TopicStatus};
+use crate::config::RobotPlan;
 use crate::control::Stamped;
 use crate::geometry::Iso;
 use crate::ros::{RobotParts, RosbridgeConfig};
@@ -22,15 +23,11 @@ feedback_timeout_s = 0.5
 "#,
     )
     .expect("valid section");
-    Spec::new(
-        "husky",
-        RobotParts {
-            base: true,
-            arm: true,
-        },
-        &config,
-        100.0,
-    )
+    let parts = RobotParts {
+        base: true,
+        arm: true,
+    };
+    Spec::new(&RobotPlan::new("husky", parts, &config).expect("valid"))
 }
 
 fn cmd(value: f64, stamp: f64) -> Option<Cmd<f64>> {
@@ -102,6 +99,10 @@ fn announce_advertises_then_subscribes() {
         ("advertise", "/ee_target", "geometry_msgs/msg/PoseStamped"),
         ("subscribe", "/ee_pose", "geometry_msgs/msg/PoseStamped"),
         ("subscribe", "/odom", "nav_msgs/msg/Odometry"),
+        ("call_service", "", ""),
+        ("call_service", "", ""),
+        ("call_service", "", ""),
+        ("call_service", "", ""),
     ];
     assert_eq!(summary.len(), expect.len());
     for (got, want) in summary.iter().zip(expect) {
@@ -111,6 +112,18 @@ fn announce_advertises_then_subscribes() {
         ops.iter()
             .all(|o| o["id"].as_str().is_some_and(|i| i.contains("husky")))
     );
+    let asked: Vec<&str> = ops[4..]
+        .iter()
+        .map(|o| o["args"]["topic"].as_str().unwrap_or_default())
+        .collect();
+    assert_eq!(asked, ["/cmd_vel", "/ee_target", "/ee_pose", "/odom"]);
+    assert!(
+        ops[4..]
+            .iter()
+            .all(|o| o["service"] == "/rosapi/topic_type")
+    );
+    let id = ops[4]["id"].as_str().unwrap_or_default();
+    assert_eq!(s.queried(id), Some("/cmd_vel"));
     assert_eq!(ops[2]["throttle_rate"], 20);
     assert_eq!(ops[2]["queue_length"], 1);
     let target = s.target_op(&Iso::identity()).expect("arm");
@@ -122,7 +135,7 @@ fn announce_advertises_then_subscribes() {
 fn link_details() {
     let s = spec();
     let mut st = State::default();
-    let ee = Some(Feed::EePose);
+    let ee = Need::Arm;
     assert_eq!(
         st.link(&s, ee, 0.0).detail.to_string(),
         "connecting to ws://10.0.0.5:9090"
@@ -147,7 +160,7 @@ fn link_details() {
                 .contains("waiting for EE pose on /ee_pose"),
         "{l:?}"
     );
-    assert!(st.link(&s, None, 10.2).up);
+    assert!(st.link(&s, Need::Connection, 10.2).up);
     let l = st.link(&s, ee, 10.8);
     assert_eq!(l.detail.to_string(), "no EE pose on /ee_pose for 0.8 s");
     // Feedback from before the session does not count.
@@ -198,9 +211,75 @@ fn link_details() {
         "{l:?}"
     );
     // A base with odometry depends on it.
-    assert!(!st.link(&s, Some(Feed::Odometry), 11.0).up);
+    assert!(!st.link(&s, Need::Base, 11.0).up);
     st.phase = Phase::Closed;
-    assert_eq!(st.link(&s, None, 12.0).detail.to_string(), "closed");
+    assert_eq!(
+        st.link(&s, Need::Connection, 12.0).detail.to_string(),
+        "closed"
+    );
+}
+
+#[test]
+fn topic_states_decide_the_links() {
+    let s = spec();
+    let mut st = State {
+        phase: Phase::Connected { since: 10.0 },
+        ..State::default()
+    };
+    let fresh = |st: &mut State, t: f64| {
+        let pose = Stamped {
+            pose: Iso::identity(),
+            stamp: t,
+        };
+        st.ee.accept(pose, t);
+    };
+    fresh(&mut st, 10.1);
+    // An advertised topic still being checked keeps its part down; a feed's check does not.
+    st.topics[TopicId::EeTarget.index()].status = TopicStatus::Checking { deadline: 12.0 };
+    st.topics[TopicId::Feed(super::Feed::EePose).index()].status =
+        TopicStatus::Checking { deadline: 12.0 };
+    let l = st.link(&s, Need::Arm, 10.2);
+    assert_eq!(
+        (l.up, l.detail.to_string().as_str()),
+        (
+            false,
+            "connected to ws://10.0.0.5:9090, asking rosapi the type of /ee_target"
+        )
+    );
+    st.topics[TopicId::EeTarget.index()].status = TopicStatus::Verified;
+    assert!(st.link(&s, Need::Arm, 10.2).up);
+    // A failed command topic: that part is down with the reason, the others are not.
+    st.topics[TopicId::CmdVel.index()].status = TopicStatus::Failed {
+        reason: "/cmd_vel: topic type mismatch: expected geometry_msgs/msg/Twist, the bridge has geometry_msgs/msg/TwistStamped".into(),
+        retry_at: 12.0,
+    };
+    let l = st.link(&s, Need::Base, 10.5);
+    assert!(!l.up);
+    assert_eq!(
+        l.detail.to_string(),
+        "/cmd_vel: topic type mismatch: expected geometry_msgs/msg/Twist, the bridge has \
+         geometry_msgs/msg/TwistStamped (advertising again in 1.5 s)"
+    );
+    assert!(st.link(&s, Need::Arm, 10.5).up && st.link(&s, Need::Connection, 10.5).up);
+    // Types taken on trust: up, and the link says so.
+    st.types_unverified = Some("topic types not verified: rosapi answered oops".into());
+    let l = st.link(&s, Need::Arm, 10.5);
+    assert_eq!(
+        (l.up, l.detail.to_string().as_str()),
+        (
+            true,
+            "connected to ws://10.0.0.5:9090 (topic types not verified: rosapi answered oops)"
+        )
+    );
+    // A silent feed being subscribed again, which rosapi knows no publisher of.
+    let feed = TopicId::Feed(super::Feed::EePose).index();
+    st.topics[feed].status = TopicStatus::NoPublisher;
+    st.topics[feed].resubscribe_at = Some(11.5);
+    let l = st.link(&s, Need::Arm, 11.0);
+    assert_eq!(
+        l.detail.to_string(),
+        "no EE pose on /ee_pose for 0.9 s (rosapi knows no publisher of it) (subscribing again in 0.5 s)"
+    );
 }
 
 #[test]
@@ -212,6 +291,8 @@ fn stale_limit_follows_publish_rate() {
         base: true,
         arm: false,
     };
-    assert_eq!(Spec::new("u", parts, &config, 250.0).stale_s, STALE_MIN_S);
-    assert!((Spec::new("u", parts, &config, 2.0).stale_s - 1.5).abs() < 1e-12);
+    let mut plan = RobotPlan::new("u", parts, &config).expect("valid");
+    assert_eq!(Spec::new(&plan).stale_s, STALE_MIN_S);
+    plan.publish_rate_hz = 2.0;
+    assert!((Spec::new(&plan).stale_s - 1.5).abs() < 1e-12);
 }
