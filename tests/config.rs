@@ -124,6 +124,62 @@ fn check_config_refuses_exactly_what_serve_refuses() {
             "localisation.natnet.local",
         ),
         (
+            "odometry-localisation-without-odometry",
+            optitrack.replace("source = \"natnet\"", "source = \"ros\"").replacen(
+                "odom_topic = \"/a1/odom\"",
+                "localise_from = \"odometry\"",
+                1,
+            ),
+            "rosbridge.odom_topic: required with localise_from = \"odometry\"",
+        ),
+        (
+            "odometry-localisation-without-start-pose",
+            optitrack
+                .replace("source = \"natnet\"", "source = \"ros\"")
+                .replace(
+                    "odom_topic = \"/a1/odom\"",
+                    "odom_topic = \"/a1/odom\"\nlocalise_from = \"odometry\"",
+                ),
+            "rosbridge.odom_start: required with localise_from = \"odometry\"",
+        ),
+        (
+            "odometry-localisation-with-natnet",
+            optitrack.replace(
+                "odom_topic = \"/a1/odom\"",
+                "odom_topic = \"/a1/odom\"\nlocalise_from = \"odometry\"\nodom_start = { p = [0, 0, 0] }",
+            ),
+            "rosbridge.localise_from: odometry localises a base only with [localisation] source = \"ros\"",
+        ),
+        (
+            "twist-stamped-without-frame",
+            optitrack.replacen(
+                "cmd_vel_topic = \"/a1/cmd_vel\"",
+                "cmd_vel_topic = \"/a1/cmd_vel\"\ncmd_vel_type = \"twist_stamped\"",
+                1,
+            ),
+            "rosbridge.cmd_vel_frame: required with cmd_vel_type = \"twist_stamped\"",
+        ),
+        (
+            "ca-file-without-tls",
+            optitrack.replacen(
+                "ros_version = 1",
+                "ros_version = 1\nca_file = \"lab-ca.pem\"",
+                1,
+            ),
+            "rosbridge.ca_file: a CA file is only used with a wss://",
+        ),
+        (
+            "missing-ca-file",
+            optitrack
+                .replacen("ws://192.168.0.21:9090", "wss://192.168.0.21:9090", 1)
+                .replacen(
+                    "ros_version = 1",
+                    "ros_version = 1\nca_file = \"no-such-ca.pem\"",
+                    1,
+                ),
+            "rosbridge.ca_file: cannot read CA file",
+        ),
+        (
             "rosbridge-without-topic",
             optitrack.replacen("cmd_vel_topic", "# cmd_vel_topic", 1),
             "rosbridge.cmd_vel_topic: required",

@@ -238,6 +238,10 @@ struct BaseRig {
 fn base_rig(flavour: Flavour, extra: &str) -> BaseRig {
     let rt = Runtime::new().expect("runtime");
     let peer = Peer::start(&rt, flavour);
+    base_rig_on(rt, peer, flavour, extra)
+}
+
+fn base_rig_on(rt: Runtime, peer: Peer, flavour: Flavour, extra: &str) -> BaseRig {
     let config = section(&format!(
         "url = \"{}\"\nros_version = {}\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.4\n{extra}",
         peer.url(),
@@ -970,5 +974,349 @@ fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
         .await;
         op.close().await;
     });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the link satisfies `cond` (driving the base with `v` meanwhile).
+fn base_link_where(
+    rig: &mut BaseRig,
+    v: BaseVelocity,
+    cond: impl Fn(&coop_teleop::backend::Link) -> bool,
+) -> coop_teleop::backend::Link {
+    let clock = rig.clock;
+    let ok = wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), v);
+        cond(&rig.base.link(clock.now()))
+    });
+    let l = rig.base.link(clock.now());
+    assert!(ok, "{l:?}");
+    l
+}
+
+const MOVING: BaseVelocity = BaseVelocity {
+    forward: 0.3,
+    lateral: 0.0,
+    yaw_rate: 0.0,
+};
+
+#[test]
+fn a_mistyped_command_topic_downs_the_base_with_the_reason_and_is_advertised_again() {
+    // The driver subscribes /cmd_vel as TwistStamped; the console is told Twist. A ROS 1
+    // bridge refuses the advertisement silently.
+    let mut rig = base_rig(Flavour::Ros1, "publish_rate_hz = 50");
+    rig.peer
+        .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    let l = base_link_where(&mut rig, MOVING, |l| {
+        !l.up && l.detail.to_string().contains("topic type mismatch")
+    });
+    assert!(
+        l.detail.to_string().starts_with(
+            "/cmd_vel: topic type mismatch: expected geometry_msgs/Twist, the bridge has \
+             geometry_msgs/TwistStamped (advertising again in "
+        ),
+        "{l:?}"
+    );
+    assert!(
+        rig.robot.link(rig.clock.now()).up,
+        "the connection itself is up"
+    );
+    assert!(
+        rig.peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .all(|r| !r.delivered),
+        "nothing got through"
+    );
+    // It is advertised again (with backoff) while it fails.
+    let adverts = |peer: &Peer| {
+        peer.log()
+            .iter()
+            .filter(|r| r.op["op"] == "advertise" && r.op["topic"] == "/cmd_vel")
+            .count()
+    };
+    let clock = rig.clock;
+    assert!(wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), MOVING);
+        adverts(&rig.peer) >= 3
+    }));
+    // The driver comes back with Twist: the next attempt succeeds and commands flow.
+    rig.peer.set_graph_type("/cmd_vel", "geometry_msgs/Twist");
+    base_link_where(&mut rig, MOVING, |l| l.up);
+    let clock = rig.clock;
+    assert!(drive(
+        LIMIT,
+        || rig.base.set_velocity(clock.now(), MOVING),
+        || rig
+            .peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .any(|r| r.delivered)
+    ));
+    // After a reconnection the types are asked again.
+    rig.peer.kill();
+    rig.peer
+        .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    let peer = std::mem::replace(&mut rig.peer, Peer::start(&rig.rt, Flavour::Ros1));
+    rig.peer = peer.restart(&rig.rt);
+    base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+        !l.up && l.detail.to_string().contains("topic type mismatch")
+    });
+    assert!(
+        rig.peer
+            .log()
+            .iter()
+            .any(|r| r.session == 2 && r.op["op"] == "call_service"),
+        "queried again in the new session"
+    );
+}
+
+#[test]
+fn an_unknown_command_type_and_a_mistyped_feed_are_named() {
+    // A ROS 2 type name on a ROS 1 bridge (`ros_version` wrong): the bridge does not know it.
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    peer.set_graph_type("/jaco/ee_pose", "geometry_msgs/Pose");
+    let config = section(&format!(
+        "url = \"{}\"\nros_version = 2\nee_target_topic = \"/jaco/ee_target\"\nee_pose_topic = \"/jaco/ee_pose\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2",
+        peer.url()
+    ));
+    let clock = Clock::start();
+    let parts = RobotParts {
+        base: false,
+        arm: true,
+    };
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
+    let arm = robot.take_arm().expect("arm");
+    let said = |want: &str| {
+        wait_until(LIMIT, || {
+            let l = arm.link(clock.now());
+            !l.up && l.detail.to_string().contains(want)
+        })
+    };
+    assert!(
+        said(
+            "/jaco/ee_target: the bridge did not advertise it (unknown type geometry_msgs/msg/PoseStamped?"
+        ),
+        "{:?}",
+        arm.link(clock.now())
+    );
+    // Once the target topic is fine, the feed's type mismatch shows.
+    peer.set_graph_type("/jaco/ee_target", "geometry_msgs/msg/PoseStamped");
+    let mut robot2 = {
+        // The ROS 2 names are unknown to this bridge: a ROS 1 section sees the feed's problem.
+        let c = section(&format!(
+            "url = \"{}\"\nros_version = 1\nee_target_topic = \"/jaco/ee_target1\"\nee_pose_topic = \"/jaco/ee_pose\"",
+            peer.url()
+        ));
+        connect(&rt, clock, "jaco1", parts, &c)
+    };
+    let arm1 = robot2.take_arm().expect("arm");
+    assert!(
+        wait_until(LIMIT, || {
+            arm1.link(clock.now()).detail.to_string().starts_with(
+            "/jaco/ee_pose: topic type mismatch: expected geometry_msgs/PoseStamped, the bridge \
+             has geometry_msgs/Pose (subscribing again in "
+        )
+        }),
+        "{:?}",
+        arm1.link(clock.now())
+    );
+}
+
+#[test]
+fn a_refused_subscription_is_retried_and_the_link_says_so() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros2);
+    let topic = "/jaco/ee_pose";
+    peer.set_feedback(
+        topic,
+        pose_json(
+            Flavour::Ros2,
+            "jaco_arm_mount",
+            [0.4, 0.0, 0.3],
+            [0.0, 0.0, 0.0, 1.0],
+        ),
+    );
+    peer.refuse_subscriptions(topic, 2);
+    let config = section(&format!(
+        "url = \"{}\"\nros_version = 2\nee_target_topic = \"/jaco/ee_target\"\nee_pose_topic = \"{topic}\"\nfeedback_timeout_s = 0.3\nreconnect_min_s = 0.1\nreconnect_max_s = 0.4",
+        peer.url()
+    ));
+    let clock = Clock::start();
+    let parts = RobotParts {
+        base: false,
+        arm: true,
+    };
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
+    let arm = robot.take_arm().expect("arm");
+    let retrying = wait_until(LIMIT, || {
+        let d = arm.link(clock.now()).detail.to_string();
+        d.starts_with("no EE pose on /jaco/ee_pose for ") && d.contains("(subscribing again in ")
+    });
+    assert!(retrying, "{:?}", arm.link(clock.now()));
+    assert!(
+        wait_until(LIMIT, || arm.link(clock.now()).up),
+        "{:?}",
+        arm.link(clock.now())
+    );
+    let subscribes = peer
+        .log()
+        .iter()
+        .filter(|r| r.op["op"] == "subscribe" && r.op["topic"] == topic)
+        .count();
+    assert_eq!(subscribes, 3, "two refused, the third taken");
+    assert_eq!(peer.sessions(), 1, "retried within the connection");
+}
+
+#[test]
+fn without_rosapi_types_are_taken_on_trust_and_the_link_says_so() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    peer.set_rosapi(false);
+    let mut rig = base_rig_on(rt, peer, Flavour::Ros1, "");
+    let l = base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+        l.detail.to_string().contains("asking rosapi")
+    });
+    assert!(
+        !l.up
+            && l.detail
+                .to_string()
+                .ends_with("asking rosapi the type of /cmd_vel"),
+        "{l:?}"
+    );
+    let l = base_link_where(&mut rig, BaseVelocity::ZERO, |l| l.up);
+    assert!(
+        l.detail
+            .to_string()
+            .ends_with("(topic types not verified: /rosapi/topic_type did not answer within 2 s (is rosapi running?))"),
+        "{l:?}"
+    );
+}
+
+#[test]
+fn twist_stamped_base_commands_carry_the_configured_frame() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros2);
+    peer.set_graph_type("/cmd_vel", "geometry_msgs/msg/TwistStamped");
+    let mut rig = base_rig_on(
+        rt,
+        peer,
+        Flavour::Ros2,
+        "cmd_vel_type = \"twist_stamped\"\ncmd_vel_frame = \"base_link\"",
+    );
+    base_link_where(&mut rig, MOVING, |l| l.up);
+    let clock = rig.clock;
+    assert!(drive(
+        LIMIT,
+        || rig.base.set_velocity(clock.now(), MOVING),
+        || rig
+            .peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .any(|r| r.delivered)
+    ));
+    let log = rig.peer.log();
+    let adv = first_index(&log, 1, "advertise", "/cmd_vel").expect("advertised");
+    assert_eq!(log[adv].op["type"], "geometry_msgs/msg/TwistStamped");
+    let sent = rig.peer.published(1, "/cmd_vel");
+    let msg = &sent.last().expect("published").op["msg"];
+    assert_eq!(msg["header"]["frame_id"], "base_link");
+    assert!(msg["header"]["stamp"]["nanosec"].is_u64(), "{msg}");
+    assert_eq!(msg["twist"]["linear"]["x"], 0.3);
+    assert!(sent.iter().all(|r| r.delivered));
+}
+
+#[test]
+fn a_change_to_or_from_zero_goes_out_at_once_not_at_the_next_period() {
+    // One publish a second: only the immediate publication of a change explains a fast arrival.
+    let mut rig = base_rig(Flavour::Ros1, "publish_rate_hz = 1");
+    base_link_where(&mut rig, BaseVelocity::ZERO, |l| l.up);
+    let clock = rig.clock;
+    let tick = Duration::from_millis(4);
+    let arrival = |rig: &BaseRig, moving: bool, since: Instant| {
+        rig.peer
+            .published(1, "/cmd_vel")
+            .into_iter()
+            .find(|r| r.at >= since && (forward_of(r) != 0.0) == moving)
+            .map(|r| r.at - since)
+    };
+    for moving in [true, false, true, false] {
+        let v = if moving { MOVING } else { BaseVelocity::ZERO };
+        let since = Instant::now();
+        let mut got = None;
+        while since.elapsed() < Duration::from_millis(900) && got.is_none() {
+            rig.base.set_velocity(clock.now(), v);
+            std::thread::sleep(tick);
+            got = arrival(&rig, moving, since);
+        }
+        let after = got.expect("the change reached the peer before the next period");
+        // Generous for a loaded machine, far below the one-second period; the latency itself
+        // is measured by tests/ros_latency.rs.
+        assert!(after < Duration::from_millis(250), "{after:?}");
+    }
+}
+
+/// A self-signed certificate for `localhost` and its PEM.
+fn localhost_certificate() -> (tokio_rustls::TlsAcceptor, String) {
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("certificate");
+    let pem = cert.cert.pem();
+    let key = rustls::pki_types::PrivateKeyDer::Pkcs8(cert.signing_key.serialize_der().into());
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("protocols")
+        .with_no_client_auth()
+        .with_single_cert(vec![cert.cert.der().clone()], key)
+        .expect("server config");
+    (tokio_rustls::TlsAcceptor::from(Arc::new(config)), pem)
+}
+
+#[test]
+fn wss_bridges_are_dialled_with_tls_and_the_configured_ca() {
+    let rt = Runtime::new().expect("runtime");
+    let (acceptor, pem) = localhost_certificate();
+    let peer = Peer::start_with(&rt, Flavour::Ros2, Some(acceptor));
+    let dir = std::env::temp_dir().join(format!("coop-teleop-wss-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let ca = dir.join("ca.pem");
+    std::fs::write(&ca, pem).expect("ca file");
+    let clock = Clock::start();
+    // Without the CA the certificate is refused, and the link says why.
+    let untrusted = section(&format!(
+        "url = \"{}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2",
+        peer.url()
+    ));
+    let mut refused = connect(&rt, clock, "dingo", BASE, &untrusted);
+    let refused_base = refused.take_base().expect("base");
+    assert!(
+        wait_until(LIMIT, || refused_base
+            .link(clock.now())
+            .detail
+            .to_string()
+            .contains("certificate")),
+        "{:?}",
+        refused_base.link(clock.now())
+    );
+    let trusted = section(&format!(
+        "url = \"{}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nca_file = \"{}\"",
+        peer.url(),
+        ca.display()
+    ));
+    let mut robot = connect(&rt, clock, "dingo", BASE, &trusted);
+    let mut base = robot.take_base().expect("base");
+    assert!(
+        drive(
+            LIMIT,
+            || base.set_velocity(clock.now(), MOVING),
+            || peer
+                .log()
+                .iter()
+                .any(|r| r.op["op"] == "publish" && r.delivered)
+        ),
+        "{:?}",
+        base.link(clock.now())
+    );
+    assert!(base.link(clock.now()).up);
     let _ = std::fs::remove_dir_all(&dir);
 }
