@@ -1320,3 +1320,132 @@ fn wss_bridges_are_dialled_with_tls_and_the_configured_ca() {
     assert!(base.link(clock.now()).up);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A mobile manipulator on its own bridge, localised by its odometry from `start`.
+fn odometry_unit(id: &str, start_y: f64, peer: &Peer) -> String {
+    format!(
+        r#"
+[[unit]]
+id = "{id}"
+[unit.base]
+kind = "holonomic"
+[unit.arm]
+base_from_mount = {{ p = [0.2, 0, 0.3] }}
+reach = {{ max_radius = 0.9 }}
+[unit.rosbridge]
+url = "{}"
+ros_version = 1
+cmd_vel_topic = "/{id}/cmd_vel"
+ee_target_topic = "/{id}/ee_target"
+ee_pose_topic = "/{id}/ee_pose"
+odom_topic = "/{id}/odom"
+localise_from = "odometry"
+odom_start = {{ p = [0, {start_y}, 0] }}
+"#,
+        peer.url()
+    )
+}
+
+/// The paper's future work: no motion capture. Two mobile manipulators localised by their
+/// odometry (anchored at their start poses) carry the object together in group 5 through the
+/// whole console; the stream flags the localisation as drifting.
+#[test]
+fn odometry_localisation_drives_a_group_5_run_through_the_console() {
+    let rt = Runtime::new().expect("runtime");
+    let peers = [
+        Peer::start(&rt, Flavour::Ros1),
+        Peer::start(&rt, Flavour::Ros1),
+    ];
+    let units = [
+        ("husky", 0.5, [0.3, -0.4, 0.1]),
+        ("dingo", -0.5, [0.3, 0.4, 0.1]),
+    ];
+    for (peer, (id, _, ee)) in peers.iter().zip(units) {
+        peer.simulate_base(&format!("/{id}/cmd_vel"), &format!("/{id}/odom"));
+        peer.set_feedback(
+            &format!("/{id}/ee_pose"),
+            pose_json(
+                Flavour::Ros1,
+                &format!("{id}_arm_mount"),
+                ee,
+                [0.0, 0.0, 0.0, 1.0],
+            ),
+        );
+        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+    }
+    let text = format!(
+        "name = \"odometry pair\"\n[localisation]\nsource = \"ros\"\n{}{}",
+        odometry_unit("husky", 0.5, &peers[0]),
+        odometry_unit("dingo", -0.5, &peers[1])
+    );
+    let dir = std::env::temp_dir().join(format!("coop-teleop-odom-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let file = dir.join("odometry.toml");
+    std::fs::write(&file, text).expect("config");
+    let checked = std::process::Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        .arg("check-config")
+        .arg(&file)
+        .output()
+        .expect("check-config");
+    assert!(
+        checked.status.success(),
+        "{}",
+        String::from_utf8_lossy(&checked.stderr)
+    );
+    let server = common::Server::start(file.to_str().expect("path"));
+    rt.block_on(async {
+        let mut obs = common::connect(&server.ws_url("role=observer")).await;
+        let s = obs
+            .state_where(10.0, "localised by odometry", |s| {
+                s["localisation"]["up"] == true
+                    && (0..2).all(|i| s["robots"][i]["base"]["tracked"] == true)
+            })
+            .await;
+        let detail = s["localisation"]["detail"].as_str().unwrap_or_default();
+        assert!(
+            detail.starts_with("odometry (drifting): husky, dingo anchored at their start poses"),
+            "{detail}"
+        );
+        assert!(common::dist(common::base_p(&s, 0), [0.0, 0.5, 0.0]) < 1e-6);
+        assert!(common::dist(common::base_p(&s, 1), [0.0, -0.5, 0.0]) < 1e-6);
+
+        let mut op = common::Operator::connect(&server).await;
+        op.select(5, &["husky.base", "dingo.base"]).await;
+        op.arm_and_drive([0.0; 6]).await;
+        let held = obs
+            .state_where(10.0, "held", |s| {
+                s["object"]["held"] == true
+                    && s["safety"]["freeze"]
+                        .as_array()
+                        .is_some_and(|f| f.is_empty())
+            })
+            .await;
+        let c0 = common::p3(&held["object"]["center"]);
+        op.set([0.6, 0.0, 0.0, 0.0, 0.0, 0.0], true);
+        let moved = obs
+            .state_where(15.0, "both bases carried the object forward", |s| {
+                common::base_p(s, 0)[0] > 0.15
+                    && common::base_p(s, 1)[0] > 0.15
+                    && common::p3(&s["object"]["center"])[0] > c0[0] + 0.15
+            })
+            .await;
+        assert!(
+            moved["localisation"]["detail"]
+                .as_str()
+                .is_some_and(|d| d.starts_with("odometry (drifting)")),
+            "{}",
+            moved["localisation"]
+        );
+        // The formation held: the bases kept their 1 m spacing.
+        let gap = common::dist(common::base_p(&moved, 0), common::base_p(&moved, 1));
+        assert!((gap - 1.0).abs() < 0.05, "spacing {gap}");
+        op.set([0.0; 6], false);
+        op.close().await;
+    });
+    // The drivers moved: their odometry is what localised them.
+    for peer in &peers {
+        let p = peer.base_poses()[0];
+        assert!(p[0] > 0.15, "{p:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
