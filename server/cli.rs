@@ -176,15 +176,18 @@ pub fn plan_summary(plan: &Plan) -> String {
             let topics: Vec<String> = robots
                 .iter()
                 .filter_map(|r| b.robots.get(*r))
-                .map(|r| {
-                    format!(
+                .map(|r| match (&r.odometry_anchor, &r.rosbridge.odom_topic) {
+                    (Some(_), Some(odom)) => {
+                        format!("{}: odometry {odom} (drifting)", r.unit_id)
+                    }
+                    _ => format!(
                         "{}: {}",
                         r.unit_id,
                         r.rosbridge.pose_topic.as_deref().unwrap_or("?")
-                    )
+                    ),
                 })
                 .collect();
-            format!("ROS pose topics ({})", topics.join(", "))
+            format!("ROS ({})", topics.join(", "))
         }
     };
     let _ = writeln!(out, "  localisation: {localisation}");

@@ -89,11 +89,9 @@ publish_rate_hz = 50
         };
         let topic = "/dingo/cmd_vel";
         let first_after = |since: Instant, moving: bool| {
-            let log = peer.log();
-            log.into_iter()
-                .filter(|r| r.op["op"] == "publish" && r.op["topic"] == topic && r.at >= since)
-                .find(|r| (r.op["msg"]["linear"]["x"].as_f64().unwrap_or(0.0) != 0.0) == moving)
-                .map(|r| r.at)
+            peer.first_published(topic, since, |msg| {
+                (msg["linear"]["x"].as_f64().unwrap_or(0.0) != 0.0) == moving
+            })
         };
         // A release first, so every sample starts from rest.
         send(false, 0.0).await;

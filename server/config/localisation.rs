@@ -8,7 +8,8 @@ use serde::Deserialize;
 #[serde(deny_unknown_fields, default)]
 pub struct LocalisationConfig {
     /// "simulator" (default: the simulator's ground truth through its motion-capture model),
-    /// "natnet" (OptiTrack Motive) or "ros" (pose topics of each unit's rosbridge section).
+    /// "natnet" (OptiTrack Motive) or "ros" (each unit's rosbridge section: its world-frame
+    /// `pose_topic`, or its odometry anchored at a start pose, `localise_from = "odometry"`).
     pub source: LocalisationSource,
     /// The simulated motion-capture system.
     pub simulator: SimMocapConfig,

@@ -682,3 +682,57 @@ fn a_stick_held_through_a_mode_change_moves_nothing_until_centred() {
         "then the new mode moves"
     );
 }
+
+#[test]
+fn group_1_moves_no_part_whose_link_is_down() {
+    let spec = pair([(true, 0, true), (true, 0, true)]);
+    let mut run = Run::new(&spec);
+    let step = |run: &mut Run, links_up: bool| {
+        run.seq += 1;
+        let operator = OperatorInput {
+            session: Some(1),
+            command: Some(OperatorCommand {
+                seq: run.seq,
+                axes: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                deadman: true,
+                received: run.plant.time,
+            }),
+        };
+        let mut input = run.plant.input(&run.system, operator, vec![]);
+        for b in &mut input.bases {
+            b.link_ok = links_up;
+        }
+        for a in &mut input.arms {
+            a.link_ok = links_up;
+        }
+        let out = run.ctl.step(&input);
+        run.plant.apply(&out, run.dt);
+        out
+    };
+    for part in ["u0.base", "u0.arm"] {
+        let select = Event::Select {
+            group: 1,
+            targets: vec![part.into()],
+        };
+        // Centre the sticks after the mode change, then push: with the link up it moves.
+        run.tick([0.0; 6], true, vec![select]);
+        let mut moved = false;
+        for _ in 0..10 {
+            moved |= step(&mut run, true).moving;
+        }
+        assert!(moved, "{part} moves with its link up");
+        // Its commands cannot arrive: nothing moves, nothing is shown moving.
+        let mut last = None;
+        for _ in 0..60 {
+            last = Some(step(&mut run, false));
+        }
+        let out = last.expect("ran");
+        assert!(
+            !out.moving && out.base_commands.iter().all(|c| c.is_zero()),
+            "{part}: {:?}",
+            out.base_commands
+        );
+        let held = step(&mut run, false).arm_targets;
+        assert_eq!(held, out.arm_targets, "{part}: arm targets stay put");
+    }
+}

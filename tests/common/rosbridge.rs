@@ -259,6 +259,24 @@ impl Peer {
         self.state.lock().expect("peer state").sessions
     }
 
+    /// When the first message the client published on `topic` at or after `since` for which
+    /// `pred` holds arrived (without copying the log: cheap enough to poll).
+    pub fn first_published(
+        &self,
+        topic: &str,
+        since: Instant,
+        pred: impl Fn(&Value) -> bool,
+    ) -> Option<Instant> {
+        let s = self.state.lock().expect("peer state");
+        s.log
+            .iter()
+            .rev()
+            .take_while(|r| r.at >= since)
+            .filter(|r| r.op["op"] == "publish" && r.op["topic"] == topic && pred(&r.op["msg"]))
+            .last()
+            .map(|r| r.at)
+    }
+
     /// Messages published by the client on `topic` in `session` (delivered or not).
     pub fn published(&self, session: usize, topic: &str) -> Vec<Rec> {
         self.log()
@@ -335,6 +353,7 @@ async fn serve<S>(
                     Some(Ok(_)) => continue,
                     _ => return,
                 };
+                let at = Instant::now();
                 let op: Value = serde_json::from_str(text.as_str()).unwrap_or(Value::Null);
                 let topic = op["topic"].as_str().unwrap_or_default().to_string();
                 let ty = op["type"].as_str().unwrap_or_default();
@@ -397,7 +416,7 @@ async fn serve<S>(
                         b.command = (v, Some(Instant::now()));
                     }
                 }
-                s.log.push(Rec { session, op, at: Instant::now(), delivered });
+                s.log.push(Rec { session, op, at, delivered });
                 reply
                 };
                 if let Some(r) = reply
