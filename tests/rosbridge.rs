@@ -714,6 +714,18 @@ fn odometry_and_localisation_pose_topics() {
     );
 }
 
+/// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame and
+/// then reports the last target it received.
+fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
+    let frame = format!("{id}_arm_mount");
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    peer.set_feedback(
+        &format!("/{id}/ee_pose"),
+        pose_json(peer.flavour, &frame, p, identity),
+    );
+    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+}
+
 fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
     format!(
         r#"
@@ -749,12 +761,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
     // Each peer is an ideal arm: it reports the last target it received as the EE pose.
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
-        let frame = format!("{id}_arm_mount");
-        peer.set_feedback(
-            &format!("/{id}/ee_pose"),
-            pose_json(Flavour::Ros2, &frame, p, [0.0, 0.0, 0.0, 1.0]),
-        );
-        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+        ideal_arm(peer, id, p);
     }
     let clock = Clock::start();
     let mut arms: Vec<_> = plan
@@ -881,16 +888,7 @@ fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
     ];
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
-        peer.set_feedback(
-            &format!("/{id}/ee_pose"),
-            pose_json(
-                Flavour::Ros2,
-                &format!("{id}_arm_mount"),
-                p,
-                [0.0, 0.0, 0.0, 1.0],
-            ),
-        );
-        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+        ideal_arm(peer, id, p);
     }
     let text = format!(
         "name = \"two ROS arms\"\n{}{}",
@@ -1362,16 +1360,7 @@ fn odometry_localisation_drives_a_group_5_run_through_the_console() {
     ];
     for (peer, (id, _, ee)) in peers.iter().zip(units) {
         peer.simulate_base(&format!("/{id}/cmd_vel"), &format!("/{id}/odom"));
-        peer.set_feedback(
-            &format!("/{id}/ee_pose"),
-            pose_json(
-                Flavour::Ros1,
-                &format!("{id}_arm_mount"),
-                ee,
-                [0.0, 0.0, 0.0, 1.0],
-            ),
-        );
-        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+        ideal_arm(peer, id, ee);
     }
     let text = format!(
         "name = \"odometry pair\"\n[localisation]\nsource = \"ros\"\n{}{}",
