@@ -1051,19 +1051,39 @@ fn a_mistyped_command_topic_downs_the_base_with_the_reason_and_is_advertised_aga
             .any(|r| r.delivered)
     ));
     // After a reconnection the types are asked again.
-    rig.peer.kill();
+    // The driver changes type while the bridge restarts (set first: a reconnection racing
+    // the kill must see it too; the running session asked already and does not ask again).
     rig.peer
         .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    rig.peer.kill();
+    base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+        l.detail.to_string().starts_with("reconnecting in ")
+    });
     let peer = std::mem::replace(&mut rig.peer, Peer::start(&rig.rt, Flavour::Ros1));
     rig.peer = peer.restart(&rig.rt);
-    base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+    let ok = wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), BaseVelocity::ZERO);
+        let l = rig.base.link(clock.now());
         !l.up && l.detail.to_string().contains("topic type mismatch")
     });
+    let later: Vec<String> = rig
+        .peer
+        .log()
+        .iter()
+        .filter(|r| r.session >= 2 && r.op["op"] != "publish")
+        .map(|r| format!("{} {}", r.session, r.op))
+        .collect();
+    assert!(
+        ok,
+        "{:?} after {} sessions: {later:#?}",
+        rig.base.link(clock.now()),
+        rig.peer.sessions()
+    );
     assert!(
         rig.peer
             .log()
             .iter()
-            .any(|r| r.session == 2 && r.op["op"] == "call_service"),
+            .any(|r| r.session >= 2 && r.op["op"] == "call_service"),
         "queried again in the new session"
     );
 }
