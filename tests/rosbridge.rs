@@ -714,6 +714,11 @@ fn odometry_and_localisation_pose_topics() {
     );
 }
 
+/// Two bridges of one flavour, one per robot.
+fn peer_pair(rt: &Runtime, flavour: Flavour) -> [Peer; 2] {
+    [Peer::start(rt, flavour), Peer::start(rt, flavour)]
+}
+
 /// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame and
 /// then reports the last target it received.
 fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
@@ -748,10 +753,7 @@ feedback_timeout_s = 0.5
 #[test]
 fn a_silent_arm_freezes_cooperative_motion() {
     let rt = Runtime::new().expect("runtime");
-    let peers = [
-        Peer::start(&rt, Flavour::Ros2),
-        Peer::start(&rt, Flavour::Ros2),
-    ];
+    let peers = peer_pair(&rt, Flavour::Ros2);
     let text = format!(
         "[control]\nrate_hz = 100\n{}{}",
         arm_unit("left", 0.5, &peers[0]),
@@ -882,10 +884,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
 #[test]
 fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
     let rt = Runtime::new().expect("runtime");
-    let peers = [
-        Peer::start(&rt, Flavour::Ros2),
-        Peer::start(&rt, Flavour::Ros2),
-    ];
+    let peers = peer_pair(&rt, Flavour::Ros2);
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
         ideal_arm(peer, id, p);
@@ -1370,10 +1369,7 @@ odom_start = {{ p = [0, {start_y}, 0] }}
 #[test]
 fn odometry_localisation_drives_a_group_5_run_through_the_console() {
     let rt = Runtime::new().expect("runtime");
-    let peers = [
-        Peer::start(&rt, Flavour::Ros1),
-        Peer::start(&rt, Flavour::Ros1),
-    ];
+    let peers = peer_pair(&rt, Flavour::Ros1);
     let units = [
         ("husky", 0.5, [0.3, -0.4, 0.1]),
         ("dingo", -0.5, [0.3, 0.4, 0.1]),
