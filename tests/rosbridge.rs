@@ -55,9 +55,8 @@ fn connect(
     unit: &str,
     parts: RobotParts,
     config: &RosbridgeConfig,
-    control_rate_hz: f64,
 ) -> RosRobot {
-    let plan = RobotPlan::new(unit, parts, config, control_rate_hz).expect("valid");
+    let plan = RobotPlan::new(unit, parts, config).expect("valid");
     RosRobot::connect(rt.handle(), clock, &plan)
 }
 
@@ -113,7 +112,7 @@ publish_rate_hz = 50
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 250.0);
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     assert!(robot.take_base().is_none() && robot.take_arm().is_none());
@@ -239,13 +238,17 @@ struct BaseRig {
 fn base_rig(flavour: Flavour, extra: &str) -> BaseRig {
     let rt = Runtime::new().expect("runtime");
     let peer = Peer::start(&rt, flavour);
+    base_rig_on(rt, peer, flavour, extra)
+}
+
+fn base_rig_on(rt: Runtime, peer: Peer, flavour: Flavour, extra: &str) -> BaseRig {
     let config = section(&format!(
         "url = \"{}\"\nros_version = {}\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.4\n{extra}",
         peer.url(),
         flavour.version()
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "dingo", BASE, &config, 250.0);
+    let mut robot = connect(&rt, clock, "dingo", BASE, &config);
     let base = robot.take_base().expect("base");
     BaseRig {
         base,
@@ -337,7 +340,7 @@ reconnect_max_s = 0.4
 "#,
         peer.url()
     ));
-    let mut robot = connect(&rt, clock, "husky", BOTH, &config, 100.0);
+    let mut robot = connect(&rt, clock, "husky", BOTH, &config);
     let mut base = robot.take_base().expect("base");
     let mut arm = robot.take_arm().expect("arm");
     let moving = BaseVelocity {
@@ -448,7 +451,7 @@ fn refused_connection_is_reported_and_retried() {
         "url = \"ws://{addr}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2"
     ));
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "a1", BASE, &config, 100.0);
+    let mut robot = connect(&rt, clock, "a1", BASE, &config);
     let base = robot.take_base().expect("base");
     let seen = wait_until(LIMIT, || {
         let l = base.link(clock.now());
@@ -523,7 +526,7 @@ feedback_timeout_s = 0.3
         pose_json(Flavour::Ros2, frame, [0.4, 0.1, 0.3], identity),
     );
     let clock = Clock::start();
-    let mut robot = connect(&rt, clock, "jaco", parts, &config, 100.0);
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
     let arm = robot.take_arm().expect("arm");
     let x_is = |x: f64| {
         arm.ee_pose()
@@ -711,6 +714,23 @@ fn odometry_and_localisation_pose_topics() {
     );
 }
 
+/// Two bridges of one flavour, one per robot.
+fn peer_pair(rt: &Runtime, flavour: Flavour) -> [Peer; 2] {
+    [Peer::start(rt, flavour), Peer::start(rt, flavour)]
+}
+
+/// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame and
+/// then reports the last target it received.
+fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
+    let frame = format!("{id}_arm_mount");
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    peer.set_feedback(
+        &format!("/{id}/ee_pose"),
+        pose_json(peer.flavour, &frame, p, identity),
+    );
+    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+}
+
 fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
     format!(
         r#"
@@ -733,10 +753,7 @@ feedback_timeout_s = 0.5
 #[test]
 fn a_silent_arm_freezes_cooperative_motion() {
     let rt = Runtime::new().expect("runtime");
-    let peers = [
-        Peer::start(&rt, Flavour::Ros2),
-        Peer::start(&rt, Flavour::Ros2),
-    ];
+    let peers = peer_pair(&rt, Flavour::Ros2);
     let text = format!(
         "[control]\nrate_hz = 100\n{}{}",
         arm_unit("left", 0.5, &peers[0]),
@@ -746,12 +763,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
     // Each peer is an ideal arm: it reports the last target it received as the EE pose.
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
-        let frame = format!("{id}_arm_mount");
-        peer.set_feedback(
-            &format!("/{id}/ee_pose"),
-            pose_json(Flavour::Ros2, &frame, p, [0.0, 0.0, 0.0, 1.0]),
-        );
-        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+        ideal_arm(peer, id, p);
     }
     let clock = Clock::start();
     let mut arms: Vec<_> = plan
@@ -872,22 +884,10 @@ fn a_silent_arm_freezes_cooperative_motion() {
 #[test]
 fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
     let rt = Runtime::new().expect("runtime");
-    let peers = [
-        Peer::start(&rt, Flavour::Ros2),
-        Peer::start(&rt, Flavour::Ros2),
-    ];
+    let peers = peer_pair(&rt, Flavour::Ros2);
     let starts = [[0.4, -0.3, 0.2], [0.4, 0.3, 0.2]];
     for ((peer, id), p) in peers.iter().zip(["left", "right"]).zip(starts) {
-        peer.set_feedback(
-            &format!("/{id}/ee_pose"),
-            pose_json(
-                Flavour::Ros2,
-                &format!("{id}_arm_mount"),
-                p,
-                [0.0, 0.0, 0.0, 1.0],
-            ),
-        );
-        peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+        ideal_arm(peer, id, p);
     }
     let text = format!(
         "name = \"two ROS arms\"\n{}{}",
@@ -971,5 +971,486 @@ fn the_console_drives_rosbridge_robots_and_freezes_on_a_silent_one() {
         .await;
         op.close().await;
     });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the link satisfies `cond` (driving the base with `v` meanwhile).
+fn base_link_where(
+    rig: &mut BaseRig,
+    v: BaseVelocity,
+    cond: impl Fn(&coop_teleop::backend::Link) -> bool,
+) -> coop_teleop::backend::Link {
+    let clock = rig.clock;
+    let ok = wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), v);
+        cond(&rig.base.link(clock.now()))
+    });
+    let l = rig.base.link(clock.now());
+    assert!(ok, "{l:?}");
+    l
+}
+
+const MOVING: BaseVelocity = BaseVelocity {
+    forward: 0.3,
+    lateral: 0.0,
+    yaw_rate: 0.0,
+};
+
+#[test]
+fn a_mistyped_command_topic_downs_the_base_with_the_reason_and_is_advertised_again() {
+    // The driver subscribes /cmd_vel as TwistStamped; the console is told Twist. A ROS 1
+    // bridge refuses the advertisement silently.
+    let mut rig = base_rig(Flavour::Ros1, "publish_rate_hz = 50");
+    rig.peer
+        .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    let l = base_link_where(&mut rig, MOVING, |l| {
+        !l.up && l.detail.to_string().contains("topic type mismatch")
+    });
+    assert!(
+        l.detail.to_string().starts_with(
+            "/cmd_vel: topic type mismatch: expected geometry_msgs/Twist, the bridge has \
+             geometry_msgs/TwistStamped (advertising again in "
+        ),
+        "{l:?}"
+    );
+    assert!(
+        rig.robot.link(rig.clock.now()).up,
+        "the connection itself is up"
+    );
+    assert!(
+        rig.peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .all(|r| !r.delivered),
+        "nothing got through"
+    );
+    // It is advertised again (with backoff) while it fails.
+    let adverts = |peer: &Peer| {
+        peer.log()
+            .iter()
+            .filter(|r| r.op["op"] == "advertise" && r.op["topic"] == "/cmd_vel")
+            .count()
+    };
+    let clock = rig.clock;
+    assert!(wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), MOVING);
+        adverts(&rig.peer) >= 3
+    }));
+    // The driver comes back with Twist: the next attempt succeeds and commands flow.
+    rig.peer.set_graph_type("/cmd_vel", "geometry_msgs/Twist");
+    base_link_where(&mut rig, MOVING, |l| l.up);
+    let clock = rig.clock;
+    assert!(drive(
+        LIMIT,
+        || rig.base.set_velocity(clock.now(), MOVING),
+        || rig
+            .peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .any(|r| r.delivered)
+    ));
+    // After a reconnection the types are asked again.
+    // The driver changes type while the bridge restarts (set first: a reconnection racing
+    // the kill must see it too; the running session asked already and does not ask again).
+    rig.peer
+        .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    rig.peer.kill();
+    base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+        l.detail.to_string().starts_with("reconnecting in ")
+    });
+    let peer = std::mem::replace(&mut rig.peer, Peer::start(&rig.rt, Flavour::Ros1));
+    rig.peer = peer.restart(&rig.rt);
+    let ok = wait_until(LIMIT, || {
+        rig.base.set_velocity(clock.now(), BaseVelocity::ZERO);
+        let l = rig.base.link(clock.now());
+        !l.up && l.detail.to_string().contains("topic type mismatch")
+    });
+    let later: Vec<String> = rig
+        .peer
+        .log()
+        .iter()
+        .filter(|r| r.session >= 2 && r.op["op"] != "publish")
+        .map(|r| format!("{} {}", r.session, r.op))
+        .collect();
+    assert!(
+        ok,
+        "{:?} after {} sessions: {later:#?}",
+        rig.base.link(clock.now()),
+        rig.peer.sessions()
+    );
+    assert!(
+        rig.peer
+            .log()
+            .iter()
+            .any(|r| r.session >= 2 && r.op["op"] == "call_service"),
+        "queried again in the new session"
+    );
+}
+
+#[test]
+fn an_unknown_command_type_and_a_mistyped_feed_are_named() {
+    // A ROS 2 type name on a ROS 1 bridge (`ros_version` wrong): the bridge does not know it.
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    peer.set_graph_type("/jaco/ee_pose", "geometry_msgs/Pose");
+    let config = section(&format!(
+        "url = \"{}\"\nros_version = 2\nee_target_topic = \"/jaco/ee_target\"\nee_pose_topic = \"/jaco/ee_pose\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2",
+        peer.url()
+    ));
+    let clock = Clock::start();
+    let parts = RobotParts {
+        base: false,
+        arm: true,
+    };
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
+    let arm = robot.take_arm().expect("arm");
+    let said = |want: &str| {
+        wait_until(LIMIT, || {
+            let l = arm.link(clock.now());
+            !l.up && l.detail.to_string().contains(want)
+        })
+    };
+    assert!(
+        said(
+            "/jaco/ee_target: the bridge did not advertise it (unknown type geometry_msgs/msg/PoseStamped?"
+        ),
+        "{:?}",
+        arm.link(clock.now())
+    );
+    // Once the target topic is fine, the feed's type mismatch shows.
+    peer.set_graph_type("/jaco/ee_target", "geometry_msgs/msg/PoseStamped");
+    let mut robot2 = {
+        // The ROS 2 names are unknown to this bridge: a ROS 1 section sees the feed's problem.
+        let c = section(&format!(
+            "url = \"{}\"\nros_version = 1\nee_target_topic = \"/jaco/ee_target1\"\nee_pose_topic = \"/jaco/ee_pose\"",
+            peer.url()
+        ));
+        connect(&rt, clock, "jaco1", parts, &c)
+    };
+    let arm1 = robot2.take_arm().expect("arm");
+    assert!(
+        wait_until(LIMIT, || {
+            arm1.link(clock.now()).detail.to_string().starts_with(
+            "/jaco/ee_pose: topic type mismatch: expected geometry_msgs/PoseStamped, the bridge \
+             has geometry_msgs/Pose (subscribing again in "
+        )
+        }),
+        "{:?}",
+        arm1.link(clock.now())
+    );
+}
+
+#[test]
+fn a_refused_subscription_is_retried_and_the_link_says_so() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros2);
+    let topic = "/jaco/ee_pose";
+    peer.set_feedback(
+        topic,
+        pose_json(
+            Flavour::Ros2,
+            "jaco_arm_mount",
+            [0.4, 0.0, 0.3],
+            [0.0, 0.0, 0.0, 1.0],
+        ),
+    );
+    peer.refuse_subscriptions(topic, 2);
+    let config = section(&format!(
+        "url = \"{}\"\nros_version = 2\nee_target_topic = \"/jaco/ee_target\"\nee_pose_topic = \"{topic}\"\nfeedback_timeout_s = 0.3\nreconnect_min_s = 0.1\nreconnect_max_s = 0.4",
+        peer.url()
+    ));
+    let clock = Clock::start();
+    let parts = RobotParts {
+        base: false,
+        arm: true,
+    };
+    let mut robot = connect(&rt, clock, "jaco", parts, &config);
+    let arm = robot.take_arm().expect("arm");
+    let retrying = wait_until(LIMIT, || {
+        let d = arm.link(clock.now()).detail.to_string();
+        d.starts_with("no EE pose on /jaco/ee_pose for ") && d.contains("(subscribing again in ")
+    });
+    assert!(retrying, "{:?}", arm.link(clock.now()));
+    assert!(
+        wait_until(LIMIT, || arm.link(clock.now()).up),
+        "{:?}",
+        arm.link(clock.now())
+    );
+    let subscribes = peer
+        .log()
+        .iter()
+        .filter(|r| r.op["op"] == "subscribe" && r.op["topic"] == topic)
+        .count();
+    assert_eq!(subscribes, 3, "two refused, the third taken");
+    assert_eq!(peer.sessions(), 1, "retried within the connection");
+}
+
+#[test]
+fn without_rosapi_types_are_taken_on_trust_and_the_link_says_so() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    peer.set_rosapi(false);
+    let mut rig = base_rig_on(rt, peer, Flavour::Ros1, "");
+    let l = base_link_where(&mut rig, BaseVelocity::ZERO, |l| {
+        l.detail.to_string().contains("asking rosapi")
+    });
+    assert!(
+        !l.up
+            && l.detail
+                .to_string()
+                .ends_with("asking rosapi the type of /cmd_vel"),
+        "{l:?}"
+    );
+    let l = base_link_where(&mut rig, BaseVelocity::ZERO, |l| l.up);
+    assert!(
+        l.detail
+            .to_string()
+            .ends_with("(topic types not verified: /rosapi/topic_type did not answer within 2 s (is rosapi running?))"),
+        "{l:?}"
+    );
+}
+
+#[test]
+fn twist_stamped_base_commands_carry_the_configured_frame() {
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros2);
+    peer.set_graph_type("/cmd_vel", "geometry_msgs/msg/TwistStamped");
+    let mut rig = base_rig_on(
+        rt,
+        peer,
+        Flavour::Ros2,
+        "cmd_vel_type = \"twist_stamped\"\ncmd_vel_frame = \"base_link\"",
+    );
+    base_link_where(&mut rig, MOVING, |l| l.up);
+    let clock = rig.clock;
+    assert!(drive(
+        LIMIT,
+        || rig.base.set_velocity(clock.now(), MOVING),
+        || rig
+            .peer
+            .published(1, "/cmd_vel")
+            .iter()
+            .any(|r| r.delivered)
+    ));
+    let log = rig.peer.log();
+    let adv = first_index(&log, 1, "advertise", "/cmd_vel").expect("advertised");
+    assert_eq!(log[adv].op["type"], "geometry_msgs/msg/TwistStamped");
+    let sent = rig.peer.published(1, "/cmd_vel");
+    let msg = &sent.last().expect("published").op["msg"];
+    assert_eq!(msg["header"]["frame_id"], "base_link");
+    assert!(msg["header"]["stamp"]["nanosec"].is_u64(), "{msg}");
+    assert_eq!(msg["twist"]["linear"]["x"], 0.3);
+    assert!(sent.iter().all(|r| r.delivered));
+}
+
+#[test]
+fn a_change_to_or_from_zero_goes_out_at_once_not_at_the_next_period() {
+    // One publish a second: only the immediate publication of a change explains a fast arrival.
+    let mut rig = base_rig(Flavour::Ros1, "publish_rate_hz = 1");
+    base_link_where(&mut rig, BaseVelocity::ZERO, |l| l.up);
+    let clock = rig.clock;
+    let tick = Duration::from_millis(4);
+    let arrival = |rig: &BaseRig, moving: bool, since: Instant| {
+        rig.peer
+            .published(1, "/cmd_vel")
+            .into_iter()
+            .find(|r| r.at >= since && (forward_of(r) != 0.0) == moving)
+            .map(|r| r.at - since)
+    };
+    for moving in [true, false, true, false] {
+        let v = if moving { MOVING } else { BaseVelocity::ZERO };
+        let since = Instant::now();
+        let mut got = None;
+        while since.elapsed() < Duration::from_millis(900) && got.is_none() {
+            rig.base.set_velocity(clock.now(), v);
+            std::thread::sleep(tick);
+            got = arrival(&rig, moving, since);
+        }
+        let after = got.expect("the change reached the peer before the next period");
+        // Generous for a loaded machine, far below the one-second period; the latency itself
+        // is measured by tests/ros_latency.rs.
+        assert!(after < Duration::from_millis(250), "{after:?}");
+    }
+}
+
+/// A self-signed certificate for `localhost` and its PEM.
+fn localhost_certificate() -> (tokio_rustls::TlsAcceptor, String) {
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("certificate");
+    let pem = cert.cert.pem();
+    let key = rustls::pki_types::PrivateKeyDer::Pkcs8(cert.signing_key.serialize_der().into());
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("protocols")
+        .with_no_client_auth()
+        .with_single_cert(vec![cert.cert.der().clone()], key)
+        .expect("server config");
+    (tokio_rustls::TlsAcceptor::from(Arc::new(config)), pem)
+}
+
+#[test]
+fn wss_bridges_are_dialled_with_tls_and_the_configured_ca() {
+    let rt = Runtime::new().expect("runtime");
+    let (acceptor, pem) = localhost_certificate();
+    let peer = Peer::start_with(&rt, Flavour::Ros2, Some(acceptor));
+    let dir = std::env::temp_dir().join(format!("coop-teleop-wss-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let ca = dir.join("ca.pem");
+    std::fs::write(&ca, pem).expect("ca file");
+    let clock = Clock::start();
+    // Without the CA the certificate is refused, and the link says why.
+    let untrusted = section(&format!(
+        "url = \"{}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nreconnect_min_s = 0.1\nreconnect_max_s = 0.2",
+        peer.url()
+    ));
+    let mut refused = connect(&rt, clock, "dingo", BASE, &untrusted);
+    let refused_base = refused.take_base().expect("base");
+    assert!(
+        wait_until(LIMIT, || refused_base
+            .link(clock.now())
+            .detail
+            .to_string()
+            .contains("certificate")),
+        "{:?}",
+        refused_base.link(clock.now())
+    );
+    let trusted = section(&format!(
+        "url = \"{}\"\nros_version = 2\ncmd_vel_topic = \"/cmd_vel\"\nca_file = \"{}\"",
+        peer.url(),
+        ca.display()
+    ));
+    let mut robot = connect(&rt, clock, "dingo", BASE, &trusted);
+    let mut base = robot.take_base().expect("base");
+    assert!(
+        drive(
+            LIMIT,
+            || base.set_velocity(clock.now(), MOVING),
+            || peer
+                .log()
+                .iter()
+                .any(|r| r.op["op"] == "publish" && r.delivered)
+        ),
+        "{:?}",
+        base.link(clock.now())
+    );
+    assert!(base.link(clock.now()).up);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A mobile manipulator on its own bridge, localised by its odometry from `start`.
+fn odometry_unit(id: &str, start_y: f64, peer: &Peer) -> String {
+    format!(
+        r#"
+[[unit]]
+id = "{id}"
+[unit.base]
+kind = "holonomic"
+[unit.arm]
+base_from_mount = {{ p = [0.2, 0, 0.3] }}
+reach = {{ max_radius = 0.9 }}
+[unit.rosbridge]
+url = "{}"
+ros_version = 1
+cmd_vel_topic = "/{id}/cmd_vel"
+ee_target_topic = "/{id}/ee_target"
+ee_pose_topic = "/{id}/ee_pose"
+odom_topic = "/{id}/odom"
+localise_from = "odometry"
+odom_start = {{ p = [0, {start_y}, 0] }}
+"#,
+        peer.url()
+    )
+}
+
+/// The paper's future work: no motion capture. Two mobile manipulators localised by their
+/// odometry (anchored at their start poses) carry the object together in group 5 through the
+/// whole console; the stream flags the localisation as drifting.
+#[test]
+fn odometry_localisation_drives_a_group_5_run_through_the_console() {
+    let rt = Runtime::new().expect("runtime");
+    let peers = peer_pair(&rt, Flavour::Ros1);
+    let units = [
+        ("husky", 0.5, [0.3, -0.4, 0.1]),
+        ("dingo", -0.5, [0.3, 0.4, 0.1]),
+    ];
+    for (peer, (id, _, ee)) in peers.iter().zip(units) {
+        peer.simulate_base(&format!("/{id}/cmd_vel"), &format!("/{id}/odom"));
+        ideal_arm(peer, id, ee);
+    }
+    let text = format!(
+        "name = \"odometry pair\"\n[localisation]\nsource = \"ros\"\n{}{}",
+        odometry_unit("husky", 0.5, &peers[0]),
+        odometry_unit("dingo", -0.5, &peers[1])
+    );
+    let dir = std::env::temp_dir().join(format!("coop-teleop-odom-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let file = dir.join("odometry.toml");
+    std::fs::write(&file, text).expect("config");
+    let checked = std::process::Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        .arg("check-config")
+        .arg(&file)
+        .output()
+        .expect("check-config");
+    assert!(
+        checked.status.success(),
+        "{}",
+        String::from_utf8_lossy(&checked.stderr)
+    );
+    let server = common::Server::start(file.to_str().expect("path"));
+    rt.block_on(async {
+        let mut obs = common::connect(&server.ws_url("role=observer")).await;
+        let s = obs
+            .state_where(10.0, "localised by odometry", |s| {
+                s["localisation"]["up"] == true
+                    && (0..2).all(|i| s["robots"][i]["base"]["tracked"] == true)
+            })
+            .await;
+        let detail = s["localisation"]["detail"].as_str().unwrap_or_default();
+        assert!(
+            detail.starts_with("odometry (drifting): husky, dingo anchored at their start poses"),
+            "{detail}"
+        );
+        assert!(common::dist(common::base_p(&s, 0), [0.0, 0.5, 0.0]) < 1e-6);
+        assert!(common::dist(common::base_p(&s, 1), [0.0, -0.5, 0.0]) < 1e-6);
+
+        let mut op = common::Operator::connect(&server).await;
+        op.select(5, &["husky.base", "dingo.base"]).await;
+        op.arm_and_drive([0.0; 6]).await;
+        let held = obs
+            .state_where(10.0, "held", |s| {
+                s["object"]["held"] == true
+                    && s["safety"]["freeze"]
+                        .as_array()
+                        .is_some_and(|f| f.is_empty())
+            })
+            .await;
+        let c0 = common::p3(&held["object"]["center"]);
+        op.set([0.6, 0.0, 0.0, 0.0, 0.0, 0.0], true);
+        let moved = obs
+            .state_where(15.0, "both bases carried the object forward", |s| {
+                common::base_p(s, 0)[0] > 0.15
+                    && common::base_p(s, 1)[0] > 0.15
+                    && common::p3(&s["object"]["center"])[0] > c0[0] + 0.15
+            })
+            .await;
+        assert!(
+            moved["localisation"]["detail"]
+                .as_str()
+                .is_some_and(|d| d.starts_with("odometry (drifting)")),
+            "{}",
+            moved["localisation"]
+        );
+        // The formation held: the bases kept their 1 m spacing.
+        let gap = common::dist(common::base_p(&moved, 0), common::base_p(&moved, 1));
+        assert!((gap - 1.0).abs() < 0.05, "spacing {gap}");
+        op.set([0.0; 6], false);
+        op.close().await;
+    });
+    // The drivers moved: their odometry is what localised them.
+    for peer in &peers {
+        let p = peer.base_poses()[0];
+        assert!(p[0] > 0.15, "{p:?}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,6 +5,7 @@
 //! - [`validate`]: every rule the values must satisfy, including the coherence of the whole
 //!   (which back end drives and localises each part), listing every problem at once;
 //! - [`error`]: errors that name file, line and field;
+//! - [`tls`]: the certificate files a config names;
 //! - [`plan`]: what a valid file asks for — the system model, the control settings, and the
 //!   back ends to start with their settings.
 //!
@@ -13,29 +14,30 @@
 //! port in use, a Motive host name that does not resolve). Nothing here imports an adapter; the
 //! adapters take their piece of the plan.
 
-pub(crate) mod error;
-pub(crate) mod file;
-pub(crate) mod localisation;
-pub(crate) mod plan;
-pub(crate) mod unit;
-pub(crate) mod validate;
+pub mod error;
+pub mod file;
+pub mod localisation;
+pub mod plan;
+pub mod tls;
+pub mod unit;
+pub mod validate;
 
 pub use error::{ConfigError, ConfigIssue, FieldPath, Issues, PathStep, parse, read};
 pub use file::{
-    Config, ControlConfig, FollowerConfig, FollowerLaw, GamepadConfig, LimitsConfig, RecordConfig,
-    ServerConfig, SimulatorConfig, SpeedConfig, StrainConfig,
+    Config, ControlConfig, FollowerConfig, FollowerLaw, GamepadConfig, LimitsConfig, ServerConfig,
+    SimulatorConfig, SpeedConfig, StrainConfig,
 };
 pub use localisation::{
     FilterConfig, LocalisationConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport,
     UpAxis,
 };
 pub use plan::{
-    BackendPlan, BodySelector, Drive, LocalisationPlan, NatNetPlan, NatNetSettings, Plan,
-    RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimPlan, default_name,
+    BackendPlan, BodySelector, Drive, LocalisationPlan, NatNetPlan, NatNetSettings, OdometryAnchor,
+    Plan, RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimPlan, default_name,
 };
 pub use unit::{
-    ArmConfig, BaseConfig, BaseKind, DynamicsConfig, PoseConfig, ReachConfig, RosVersion,
-    RosbridgeConfig, SimArmConfig, SimBaseConfig, UnitConfig,
+    ArmConfig, BaseConfig, BaseKind, CmdVelType, DynamicsConfig, LocaliseFrom, PoseConfig,
+    ReachConfig, RosVersion, RosbridgeConfig, SimArmConfig, SimBaseConfig, UnitConfig,
 };
 pub use validate::RobotParts;
 
@@ -55,7 +57,8 @@ pub fn from_text(text: &str, file: &Path) -> Result<Plan, ConfigError> {
 
 /// Checks and plans a parsed config; `text` is its source, for the lines of errors.
 pub fn plan(config: &Config, text: &str, file: &Path) -> Result<Plan, ConfigError> {
-    let issues = validate::validate(config);
+    let dir = file.parent().unwrap_or(Path::new(""));
+    let issues = validate::validate(config, dir);
     if issues.is_empty() {
         Ok(plan::build(config, file))
     } else {
