@@ -14,18 +14,18 @@
 //! port in use, a Motive host name that does not resolve). Nothing here imports an adapter; the
 //! adapters take their piece of the plan.
 
-pub mod error;
-pub mod file;
-pub mod localisation;
-pub mod plan;
-pub mod tls;
-pub mod unit;
-pub mod validate;
+pub(crate) mod error;
+pub(crate) mod file;
+pub(crate) mod localisation;
+pub(crate) mod plan;
+pub(crate) mod tls;
+pub(crate) mod unit;
+pub(crate) mod validate;
 
 pub use error::{ConfigError, ConfigIssue, FieldPath, Issues, PathStep, parse, read};
 pub use file::{
-    Config, ControlConfig, FollowerConfig, FollowerLaw, GamepadConfig, LimitsConfig, ServerConfig,
-    SimulatorConfig, SpeedConfig, StrainConfig,
+    Config, ControlConfig, FollowerConfig, FollowerLaw, GamepadConfig, LimitsConfig, RecordConfig,
+    ServerConfig, SimulatorConfig, SpeedConfig, StrainConfig,
 };
 pub use localisation::{
     FilterConfig, LocalisationConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport,

@@ -6,7 +6,7 @@ use rustls::pki_types::pem::PemObject;
 use std::path::Path;
 
 /// The certificates of the PEM file at `path` (at least one), or a sentence saying why not.
-pub fn read_ca_file(path: &Path) -> Result<Vec<CertificateDer<'static>>, String> {
+pub(crate) fn read_ca_file(path: &Path) -> Result<Vec<CertificateDer<'static>>, String> {
     let shown = path.display();
     let text = std::fs::read(path).map_err(|e| format!("cannot read CA file {shown}: {e}"))?;
     let certs = CertificateDer::pem_slice_iter(&text)

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 /// Every problem of `config`, in file order as far as possible; empty when it is valid. Files
 /// the config names (a rosbridge `ca_file`) are read relative to `dir`, the config file's folder.
-pub fn validate(config: &Config, dir: &Path) -> Vec<ConfigIssue> {
+pub(crate) fn validate(config: &Config, dir: &Path) -> Vec<ConfigIssue> {
     let mut c = Checks {
         dir: dir.to_path_buf(),
         ..Checks::default()
@@ -34,7 +34,11 @@ pub fn validate(config: &Config, dir: &Path) -> Vec<ConfigIssue> {
 /// The problems of one robot's `[unit.rosbridge]` section for a unit with `parts`, with paths
 /// relative to the unit (`rosbridge.cmd_vel_topic`); a relative `ca_file` is read from the
 /// current folder.
-pub fn rosbridge(unit_id: &str, parts: RobotParts, section: &RosbridgeConfig) -> Vec<ConfigIssue> {
+pub(crate) fn rosbridge(
+    unit_id: &str,
+    parts: RobotParts,
+    section: &RosbridgeConfig,
+) -> Vec<ConfigIssue> {
     let mut c = Checks::default();
     let mut u = c.unit(None, unit_id);
     rosbridge_section(&mut u, parts, section);
@@ -42,7 +46,7 @@ pub fn rosbridge(unit_id: &str, parts: RobotParts, section: &RosbridgeConfig) ->
 }
 
 /// Where a config's file names point: `name` as it is if absolute, else inside `dir`.
-pub fn resolve(dir: &Path, name: &Path) -> PathBuf {
+pub(crate) fn resolve(dir: &Path, name: &Path) -> PathBuf {
     if name.is_absolute() || dir.as_os_str().is_empty() {
         name.to_path_buf()
     } else {
@@ -70,7 +74,7 @@ impl RobotParts {
 }
 
 /// The problems of a `[localisation.natnet]` section (paths `localisation.natnet.<field>`).
-pub fn natnet(natnet: &NatNetConfig) -> Vec<ConfigIssue> {
+pub(crate) fn natnet(natnet: &NatNetConfig) -> Vec<ConfigIssue> {
     let mut c = Checks::default();
     natnet_section(natnet, &mut c);
     c.issues
@@ -389,6 +393,45 @@ fn server(config: &Config, c: &mut Checks) {
         s.max_messages_per_s >= 10,
         "must be at least 10",
     );
+    c.check(
+        &["record", "dir"],
+        !config.record.dir.trim().is_empty(),
+        "must name a directory",
+    );
+    c.check(
+        &["server", "max_connections"],
+        (8..=65536).contains(&s.max_connections),
+        "must be 8 to 65536 connections",
+    );
+    c.check(
+        &["server", "max_observers"],
+        s.max_observers >= 1 && s.max_observers + 8 <= s.max_connections.max(8),
+        "must be at least 1 and at most max_connections - 8 (room for the operator and /healthz)",
+    );
+    for (i, h) in s.allowed_hosts.iter().enumerate() {
+        let ok = !h.is_empty()
+            && h.len() <= 253
+            && h.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.');
+        if !ok {
+            c.issue(
+                &["server", "allowed_hosts"],
+                format!("entry {i} `{h}` must be a host name (letters, digits, '-', '.'), without port or scheme"),
+            );
+        }
+    }
+    for (i, o) in s.allowed_origins.iter().enumerate() {
+        let rest = o
+            .strip_prefix("http://")
+            .or_else(|| o.strip_prefix("https://"));
+        let ok = rest.is_some_and(|r| !r.is_empty() && !r.contains('/'));
+        if !ok {
+            c.issue(
+                &["server", "allowed_origins"],
+                format!("entry {i} `{o}` must be an origin: http:// or https://, a host, an optional :port, no path"),
+            );
+        }
+    }
     c.check(
         &["server", "bind"],
         s.bind.parse::<std::net::SocketAddr>().is_ok(),
