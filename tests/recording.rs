@@ -16,6 +16,20 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// The paper's simulation recording into `dir` from the start, and an observer of it.
+async fn record_into(dir: &Path) -> (Server, Client) {
+    let dir_arg = dir.display().to_string();
+    let server = Server::start_with(&[
+        "serve",
+        "--config",
+        "config/sim-paper.toml",
+        "--record",
+        &dir_arg,
+    ]);
+    let watcher = connect(&server.ws_url("role=observer")).await;
+    (server, watcher)
+}
+
 fn the_file(dir: &Path) -> Vec<u8> {
     let entries: Vec<_> = std::fs::read_dir(dir)
         .expect("the recording directory exists")
@@ -49,15 +63,7 @@ fn topics(bytes: &[u8], lenient: bool) -> BTreeMap<String, Vec<Vec<u8>>> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_session_is_recorded_to_mcap_and_its_events_are_logged() {
     let dir = temp_dir("term");
-    let dir_arg = dir.display().to_string();
-    let server = Server::start_with(&[
-        "serve",
-        "--config",
-        "config/sim-paper.toml",
-        "--record",
-        &dir_arg,
-    ]);
-    let mut watcher = connect(&server.ws_url("role=observer")).await;
+    let (server, mut watcher) = record_into(&dir).await;
     let mut op = Operator::connect(&server).await;
     op.select(1, &["dingo.base"]).await;
     op.arm_and_drive([0.5, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
@@ -157,15 +163,7 @@ async fn a_session_is_recorded_to_mcap_and_its_events_are_logged() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn after_a_sigkill_the_recording_reads_up_to_its_last_chunk() {
     let dir = temp_dir("kill");
-    let dir_arg = dir.display().to_string();
-    let server = Server::start_with(&[
-        "serve",
-        "--config",
-        "config/sim-paper.toml",
-        "--record",
-        &dir_arg,
-    ]);
-    let mut watcher = connect(&server.ws_url("role=observer")).await;
+    let (server, mut watcher) = record_into(&dir).await;
     watcher
         .state_where(5.0, "a second recorded", |s| {
             s["record"]["messages"].as_u64().is_some_and(|n| n > 600)

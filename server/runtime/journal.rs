@@ -271,23 +271,15 @@ impl Worker {
             Ok(()) => tracing::info!("recording finished: {file}"),
             Err(e) => tracing::error!("recording {file} could not be finished: {e}"),
         }
-        if let Some((_, f)) = self
+        if let Some((active, f)) = self
             .shared
             .file
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .as_mut()
         {
-            *f = file.clone();
-        }
-        if let Some(state) = self
-            .shared
-            .file
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .as_mut()
-        {
-            state.0 = false;
+            *active = false;
+            f.clone_from(&file);
         }
         let (tick, time) = at.unwrap_or_default();
         self.note(Event {
