@@ -201,6 +201,60 @@ async fn a_blind_operator_loses_the_role_within_about_a_second_and_motion_stops(
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_observer_that_claims_the_role_keeps_it_while_it_answers_pings() {
+    // Observers are pinged every 2 s, the operator every 0.2 s: a new operator must be
+    // judged from its first operator ping, not by how long ago it answered an observer's.
+    let server = Server::start("config/sim-paper.toml");
+    let mut first = connect(&server.ws_url("role=observer")).await;
+    first.state().await;
+    let mut second = connect(&server.ws_url("role=observer")).await;
+    second.state().await;
+    // Past the operator timeout since the observers' first (answered) ping.
+    tokio::time::sleep(Duration::from_millis(1600)).await;
+    first.send(json!({"type": "claim", "token": TOKEN})).await;
+    assert_eq!(first.frame("role").await["role"], "operator");
+    let session = first.hello["session"].clone();
+    second
+        .state_where(2.0, "the claiming operator", |s| {
+            s["operator"]["session"] == session
+        })
+        .await;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(2500) {
+        let s = second.state().await;
+        assert_eq!(
+            s["operator"]["session"],
+            session,
+            "the new operator lost the role after {:.2} s: {}",
+            start.elapsed().as_secs_f64(),
+            s["operator"]
+        );
+    }
+    assert!(
+        !first.others.iter().any(|v| v["type"] == "role"),
+        "no second role message: {:?}",
+        first.others
+    );
+    // Taken over the same way, after the same wait, the other observer keeps it too.
+    tokio::time::sleep(Duration::from_millis(1600)).await;
+    second
+        .send(json!({"type": "claim", "token": TOKEN, "takeover": true}))
+        .await;
+    assert_eq!(second.frame("role").await["role"], "operator");
+    let session = second.hello["session"].clone();
+    second
+        .state_where(2.0, "the taking-over operator", |s| {
+            s["operator"]["session"] == session
+        })
+        .await;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(2500) {
+        let s = second.state().await;
+        assert_eq!(s["operator"]["session"], session, "{}", s["operator"]);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_slowloris_is_closed_after_the_header_timeout() {
     let server = Server::start("config/sim-paper.toml");
     let mut s = TcpStream::connect(&server.addr).await.expect("connect");

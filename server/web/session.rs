@@ -17,10 +17,11 @@
 //! (even one flooding WebSocket pings) costs a bounded amount of memory.
 //!
 //! Liveness: the server pings every connection. The operator is pinged every
-//! [`OPERATOR_PING_EVERY`] and loses the role (motion stops at once) when a pong is
-//! [`OPERATOR_TIMEOUT`] late or a write has been stuck that long; any connection whose pong
-//! is [`PONG_TIMEOUT`] late, or that does not take a write within [`WRITE_TIMEOUT`], is
-//! dropped.
+//! [`OPERATOR_PING_EVERY`] and loses the role (motion stops at once) when a ping has gone
+//! unanswered for [`OPERATOR_TIMEOUT`] or a write has been stuck that long (both measured
+//! from the ping or write, so a new operator is not judged by its observer cadence); any
+//! connection that leaves a ping unanswered for [`PONG_TIMEOUT`], or that does not take a
+//! write within [`WRITE_TIMEOUT`], is dropped.
 
 use super::App;
 use crate::protocol::client::{Claim, Ping};
@@ -54,9 +55,9 @@ const RESERVED_REPLIES: usize = 16;
 pub(crate) const PING_EVERY: Duration = Duration::from_secs(2);
 /// The operator is pinged this often.
 pub(crate) const OPERATOR_PING_EVERY: Duration = Duration::from_millis(200);
-/// A connection whose last pong is older than this is dropped.
+/// A connection that leaves a ping unanswered this long is dropped.
 pub(crate) const PONG_TIMEOUT: Duration = Duration::from_secs(10);
-/// The operator loses the role when its last pong, or a stuck write, is older than this.
+/// The operator loses the role when a ping goes unanswered, or a write stays stuck, this long.
 pub(crate) const OPERATOR_TIMEOUT: Duration = Duration::from_secs(1);
 /// Rate-limit violations are counted over windows this long.
 const FLOOD_WINDOW: Duration = Duration::from_secs(5);
@@ -204,8 +205,9 @@ impl Bucket {
 /// What the read side and the write side of a connection know of each other.
 struct Liveness {
     start: Instant,
-    /// Milliseconds since `start` of the last pong (or of the start).
-    last_pong_ms: AtomicU64,
+    /// Milliseconds since `start` at which the oldest unanswered ping was sent, 0 when every
+    /// ping has been answered.
+    unanswered_since_ms: AtomicU64,
     /// Milliseconds since `start` at which the write in progress began, 0 when none is.
     writing_since_ms: AtomicU64,
 }
@@ -214,7 +216,7 @@ impl Liveness {
     fn new() -> Liveness {
         Liveness {
             start: Instant::now(),
-            last_pong_ms: AtomicU64::new(0),
+            unanswered_since_ms: AtomicU64::new(0),
             writing_since_ms: AtomicU64::new(0),
         }
     }
@@ -225,15 +227,28 @@ impl Liveness {
             .max(1)
     }
 
-    fn pong(&self) {
-        self.last_pong_ms.store(self.now_ms(), Ordering::Relaxed);
+    /// A ping goes out; the clock starts unless an older ping is still unanswered.
+    fn pinged(&self) {
+        let _ = self.unanswered_since_ms.compare_exchange(
+            0,
+            self.now_ms(),
+            Ordering::Relaxed,
+            Ordering::Relaxed,
+        );
     }
 
-    fn pong_age(&self) -> Duration {
-        Duration::from_millis(
-            self.now_ms()
-                .saturating_sub(self.last_pong_ms.load(Ordering::Relaxed)),
-        )
+    fn pong(&self) {
+        self.unanswered_since_ms.store(0, Ordering::Relaxed);
+    }
+
+    /// How long the oldest unanswered ping has waited. Measured from the ping, not from the
+    /// last pong: an observer pinged every 2 s that becomes the operator is not "late" for
+    /// the time it was not asked.
+    fn unanswered_for(&self) -> Duration {
+        match self.unanswered_since_ms.load(Ordering::Relaxed) {
+            0 => Duration::ZERO,
+            since => Duration::from_millis(self.now_ms().saturating_sub(since)),
+        }
     }
 
     fn write_stuck_for(&self) -> Duration {
@@ -360,6 +375,20 @@ async fn write_loop(mut w: Writer) {
                 }
                 return;
             }
+            // Before the streams: a busy state stream must not starve the liveness pings.
+            _ = ping.tick() => {
+                let every = if w.app.desk.is_operator(w.id) {
+                    OPERATOR_PING_EVERY
+                } else {
+                    PING_EVERY
+                };
+                if last_ping.elapsed() + Duration::from_millis(5) < every {
+                    continue;
+                }
+                last_ping = Instant::now();
+                w.liveness.pinged();
+                Message::Ping(Vec::new().into())
+            }
             d = w.direct.recv() => match d {
                 Some(text) => Message::Text(text.into()),
                 None => return,
@@ -375,18 +404,6 @@ async fn write_loop(mut w: Writer) {
                 Err(broadcast::error::RecvError::Lagged(_)) => continue,
                 Err(broadcast::error::RecvError::Closed) => return,
             },
-            _ = ping.tick() => {
-                let every = if w.app.desk.is_operator(w.id) {
-                    OPERATOR_PING_EVERY
-                } else {
-                    PING_EVERY
-                };
-                if last_ping.elapsed() + Duration::from_millis(5) < every {
-                    continue;
-                }
-                last_ping = Instant::now();
-                Message::Ping(Vec::new().into())
-            }
         };
         if !w.send(msg).await {
             let _ = w.sink.close().await;
@@ -575,7 +592,7 @@ fn check_liveness(
     liveness: &Liveness,
     direct: &mpsc::Sender<String>,
 ) -> Option<Ended> {
-    let pong_age = liveness.pong_age();
+    let pong_age = liveness.unanswered_for();
     let stuck = liveness.write_stuck_for();
     if app.desk.is_operator(id) && (pong_age > OPERATOR_TIMEOUT || stuck > OPERATOR_TIMEOUT) {
         app.desk.release(id);
@@ -598,7 +615,7 @@ fn check_liveness(
     (pong_age > PONG_TIMEOUT).then(|| {
         Ended::closing(
             close_code::POLICY,
-            "no pong for 10 s: the connection is not alive",
+            "a ping unanswered for 10 s: the connection is not alive",
         )
     })
 }
@@ -725,8 +742,16 @@ mod tests {
     #[test]
     fn liveness_tells_pong_age_and_stuck_writes() {
         let l = Liveness::new();
+        assert_eq!(l.unanswered_for(), Duration::ZERO, "nothing asked yet");
+        l.pinged();
+        std::thread::sleep(Duration::from_millis(20));
+        l.pinged();
+        assert!(
+            l.unanswered_for() >= Duration::from_millis(15),
+            "a second ping does not restart the clock of the first"
+        );
         l.pong();
-        assert!(l.pong_age() < Duration::from_millis(100));
+        assert_eq!(l.unanswered_for(), Duration::ZERO);
         assert_eq!(l.write_stuck_for(), Duration::ZERO);
         l.writing_since_ms.store(1, Ordering::Relaxed);
         std::thread::sleep(Duration::from_millis(20));
