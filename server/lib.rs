@@ -14,6 +14,9 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod control;
+#[cfg(feature = "fuzzing")]
+#[doc(hidden)]
+pub mod fuzzing;
 pub(crate) mod gamepad;
 pub mod geometry;
 pub mod modes;
