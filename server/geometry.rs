@@ -31,17 +31,33 @@ pub fn pose_is_finite(pose: &Iso) -> bool {
 /// The quaternion is normalised; `None` when any number is not finite or the quaternion is
 /// (numerically) zero, so callers can name the offending field.
 pub fn pose_from_pq(p: [f64; 3], q_xyzw: [f64; 4]) -> Option<Iso> {
-    if !p.iter().chain(q_xyzw.iter()).all(|v| v.is_finite()) {
-        return None;
-    }
-    let q = nalgebra::Quaternion::new(q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]);
-    if q.norm() < 1e-9 {
+    if !p.iter().all(|v| v.is_finite()) {
         return None;
     }
     Some(Iso::from_parts(
         Translation3::new(p[0], p[1], p[2]),
-        UnitQuaternion::from_quaternion(q),
+        unit_quaternion(q_xyzw)?,
     ))
+}
+
+/// The rotation of a quaternion given as `[x, y, z, w]`, normalised; `None` when a number is not
+/// finite or the quaternion is (numerically) zero. It is scaled by its largest component before
+/// it is normalised, so a quaternion whose squared norm overflows (a component beyond about
+/// 1e154) is still its rotation, not a zero quaternion.
+pub fn unit_quaternion(q_xyzw: [f64; 4]) -> Option<UnitQuaternion<f64>> {
+    if !q_xyzw.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let scale = q_xyzw.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if scale == 0.0 {
+        return None;
+    }
+    let [x, y, z, w] = q_xyzw.map(|v| v / scale);
+    let q = nalgebra::Quaternion::new(w, x, y, z);
+    if scale * q.norm() < 1e-9 {
+        return None;
+    }
+    Some(UnitQuaternion::from_quaternion(q))
 }
 
 /// Position of a pose as an array (for JSON).
@@ -323,6 +339,26 @@ mod tests {
         let p = pose_from_pq([1.0, 2.0, 3.0], [0.0, 0.0, 2.0, 0.0]).expect("valid");
         assert!(pose_is_finite(&p));
         assert!((quaternion_xyzw(&p)[2] - 1.0).abs() < 1e-12);
+    }
+
+    /// Found by the `rosbridge_edits` fuzz target: an orientation of {x: -1e308, ...} in a
+    /// PoseStamped normalised to the zero quaternion (its squared norm overflowed), and the
+    /// rosbridge adapter accepted that as a pose.
+    #[test]
+    fn huge_quaternions_are_rotations() {
+        for q in [
+            [-1e308, 0.0, 0.38, 0.92],
+            [1e200, 1e200, 1e200, 1e200],
+            [0.0, 0.0, 0.0, f64::MAX],
+        ] {
+            let p = pose_from_pq([0.0; 3], q).expect("a finite, non-zero quaternion");
+            assert!(pose_is_finite(&p), "{q:?} gave {p:?}");
+        }
+        let p = pose_from_pq([0.0; 3], [-1e308, 0.0, 0.38, 0.92]).expect("valid");
+        assert!((quaternion_xyzw(&p)[0].abs() - 1.0).abs() < 1e-12);
+        // Tiny ones are still (numerically) zero.
+        assert!(pose_from_pq([0.0; 3], [1e-10, 0.0, 0.0, 0.0]).is_none());
+        assert!(pose_from_pq([0.0; 3], [5e-324, 0.0, 0.0, 0.0]).is_none());
     }
 
     #[test]
