@@ -226,6 +226,26 @@ fn pose_config_rejects_two_rotations() {
     assert!(p.to_iso().is_err());
 }
 
+/// The `config` fuzz target's property that an accepted config plans only unit quaternions:
+/// `q = [0, 0, 1e200, 1e200]` was accepted and planned as the zero quaternion (the squared norm
+/// overflowed).
+#[test]
+fn huge_quaternion_is_its_rotation() {
+    let p = PoseConfig {
+        p: [0.0; 3],
+        rpy_deg: None,
+        q: Some([0.0, 0.0, 1e200, 1e200]),
+    };
+    let rotation = p.to_iso().expect("a finite, non-zero quaternion").rotation;
+    assert!((rotation.coords.norm() - 1.0).abs() < 1e-12, "{rotation:?}");
+    assert!((rotation.angle() - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    let tiny = PoseConfig {
+        q: Some([1e-10, 0.0, 0.0, 0.0]),
+        ..p
+    };
+    assert!(tiny.to_iso().is_err());
+}
+
 mod rosbridge {
     use super::*;
 

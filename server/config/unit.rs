@@ -1,7 +1,7 @@
 //! The `[[unit]]` sections: each unit's base, arm and (for a real robot) rosbridge connection,
 //! and the pose syntax the file uses.
 
-use crate::geometry::{Iso, rotation_rpy};
+use crate::geometry::{Iso, rotation_rpy, unit_quaternion};
 pub use crate::system::BaseKind;
 use nalgebra::{Translation3, UnitQuaternion};
 use serde::Deserialize;
@@ -226,13 +226,8 @@ impl PoseConfig {
                 let r = rpy.map(f64::to_radians);
                 rotation_rpy(r[0], r[1], r[2])
             }
-            (None, Some(q)) => {
-                let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if !q.iter().all(|v| v.is_finite()) || n < 1e-9 {
-                    return Err("`q` must be a finite, non-zero quaternion [x, y, z, w]".into());
-                }
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]))
-            }
+            (None, Some(q)) => unit_quaternion(q)
+                .ok_or("`q` must be a finite, non-zero quaternion [x, y, z, w]")?,
             (None, None) => UnitQuaternion::identity(),
         };
         Ok(Iso::from_parts(
