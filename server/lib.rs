@@ -16,6 +16,7 @@ pub mod config;
 pub mod control;
 pub(crate) mod gamepad;
 pub mod geometry;
+pub mod loadtest;
 pub mod modes;
 pub mod natnet;
 pub mod protocol;

@@ -75,6 +75,10 @@ enum Command {
     /// OptiTrack NatNet tools.
     #[command(subcommand)]
     Natnet(coop_teleop::natnet::cli::NatnetCommand),
+    /// Load a running console the way an attacker would (observers, a stalled client, a
+    /// flooder, a blind operator, a slowloris) and print what its operator feels, phase by
+    /// phase, against the quiet figures. Sends only deadman-released commands.
+    Loadtest(coop_teleop::loadtest::LoadtestArgs),
 }
 
 fn main() -> ExitCode {
@@ -138,5 +142,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             trace.map(|m| (m, stick, !quiet)),
         ),
         Some(Command::Natnet(cmd)) => coop_teleop::natnet::cli::run(cmd),
+        Some(Command::Loadtest(args)) => coop_teleop::loadtest::run(args),
     }
 }
