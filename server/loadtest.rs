@@ -5,8 +5,8 @@
 //! its round trip (`ping`/`pong`), the states it receives and the loop's figures in them, while
 //! the server's process is sampled through `/proc` (resident memory, CPU time). Phases, each
 //! `--phase-secs` long: quiet (the probe alone), N observers, a stalled observer (a tiny
-//! receive buffer, never reads, sends WebSocket PINGs back to back) with a silent one, a
-//! flooding observer, a blind operator (takes over, keeps sending, never reads), a slowloris
+//! receive buffer, never reads, sends WebSocket PINGs back to back) with a silent one,
+//! flooding observers, a blind operator (takes over, keeps sending, never reads), a slowloris
 //! (half-sent HTTP headers, and a frame header promising 1 MiB), and quiet again. Every figure
 //! is printed with its ratio to the quiet phase, as a Markdown table or `--json`.
 //!
@@ -48,6 +48,10 @@ pub struct LoadtestArgs {
     /// Observers in the observers phase.
     #[arg(long, default_value_t = 200)]
     observers: usize,
+    /// Flooding clients in the flood phase (two, as in issue 11: on two cores one barely
+    /// shows, two starve the operator).
+    #[arg(long, default_value_t = 2)]
+    flooders: usize,
     /// Half-open HTTP connections in the slowloris phase.
     #[arg(long, default_value_t = 200)]
     slowloris: usize,
@@ -79,7 +83,7 @@ pub enum Attack {
     Observers,
     /// An observer that never reads and sends PINGs back to back, and one that only never reads.
     Stalled,
-    /// An observer (no token) sending junk and valid messages as fast as it can.
+    /// Observers (no token) sending junk and valid messages as fast as they can.
     Flood,
     /// A second operator that takes over, keeps sending commands and never reads.
     Blind,
@@ -163,6 +167,7 @@ async fn run_async(args: &LoadtestArgs) -> anyhow::Result<report::Report> {
         probe,
         secs: Duration::from_secs_f64(args.phase_secs),
         observers: args.observers,
+        flooders: args.flooders,
         slowloris: args.slowloris,
         max_rss_mb: args.max_rss_mb,
         rss_capped: Arc::new(AtomicBool::new(false)),
@@ -213,6 +218,7 @@ struct Ctx {
     probe: probe::Probe,
     secs: Duration,
     observers: usize,
+    flooders: usize,
     slowloris: usize,
     max_rss_mb: f64,
     /// Set while the server's RSS is over `max_rss_mb`: attacks stop growing it.

@@ -75,7 +75,7 @@ fn every_phase_is_measured_and_reported() {
     let observers = &phases[1]["details"]["observers"];
     assert_eq!(observers["connected"], 5, "{observers}");
     assert!(phases[1]["state_rate_hz"].as_f64().is_some_and(|r| r > 0.0));
-    let flooder = &phases[3]["details"]["flooder"];
+    let flooder = &phases[3]["details"]["flooders"][0];
     assert!(flooder["sent"].as_u64().is_some_and(|n| n > 0), "{flooder}");
     let blind = &phases[4]["details"]["blind_operator"];
     assert!(blind["took_over_at_s"].as_f64().is_some(), "{blind}");

@@ -107,6 +107,16 @@ async fn join_all<T: 'static>(set: &mut JoinSet<T>, within: Duration) -> Vec<T> 
     out
 }
 
+/// Opens `n` observers (as [`open_many`]), each past its `hello`.
+async fn open_observers(ctx: &Ctx, n: usize) -> (Vec<Ws>, BTreeMap<String, usize>, f64) {
+    open_many(n, || async {
+        let (mut ws, _) = net::ws(&ctx.target, "role=observer", None).await?;
+        hello(&mut ws).await?;
+        Ok(ws)
+    })
+    .await
+}
+
 fn opened_note(what: &str, opened: usize, n: usize, failed: &BTreeMap<String, usize>) -> String {
     if failed.is_empty() {
         format!("{opened}/{n} {what} connected")
@@ -183,12 +193,7 @@ struct ObserversDetails {
 pub(super) async fn observers(ctx: &Ctx) -> (Measured, Outcome) {
     let mut out = Outcome::default();
     let n = ctx.observers;
-    let (opened, failed, setup_s) = open_many(n, || async {
-        let (mut ws, _) = net::ws(&ctx.target, "role=observer", None).await?;
-        hello(&mut ws).await?;
-        Ok(ws)
-    })
-    .await;
+    let (opened, failed, setup_s) = open_observers(ctx, n).await;
     let connected = opened.len();
     let counting = Arc::new(AtomicBool::new(false));
     let (stop, stop_rx) = watch::channel(false);
@@ -476,131 +481,135 @@ fn flood_messages() -> Vec<Message> {
     m
 }
 
-/// An observer, with no token, sending as fast as it can while reading what comes back.
-pub(super) async fn flood(ctx: &Ctx) -> (Measured, Outcome) {
-    let mut out = Outcome::default();
-    let connected = async {
-        let (mut ws, _) = net::ws(&ctx.target, "role=observer", None).await?;
-        hello(&mut ws).await?;
-        anyhow::Ok(ws)
-    }
-    .await;
-    let deadline = TokioInstant::now() + ctx.secs;
-    let t0 = Instant::now();
-    let ws = match connected {
-        Ok(ws) => ws,
-        Err(e) => {
-            out.note(format!("the flooder could not connect: {e:#}"));
-            let (m, _) = ctx.measure(deadline, async {}).await;
-            return (m, out);
-        }
-    };
+/// One flooder until `deadline`: sends as fast as it can while reading what comes back.
+async fn one_flooder(ws: Ws, deadline: TokioInstant, t0: Instant) -> Flood {
     let (mut sink, mut stream) = ws.split();
-    let attack = async {
-        let closed = std::cell::OnceCell::new();
-        let writer = async {
-            let messages = flood_messages();
-            let oversize =
-                Message::Text(format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(9000)).into());
-            let mut t = Flood::default();
-            let mut i = 0usize;
-            while TokioInstant::now() < deadline && closed.get().is_none() {
-                let (until, whole) = step(Duration::from_millis(500), deadline);
-                let m = if i % 64 == 63 {
-                    oversize.clone()
-                } else {
-                    messages[i % messages.len()].clone()
-                };
-                i += 1;
-                let sent = if i.is_multiple_of(32) {
-                    tokio::time::timeout_at(until, async {
-                        sink.feed(m).await?;
-                        sink.flush().await
-                    })
-                    .await
-                } else {
-                    tokio::time::timeout_at(until, sink.feed(m)).await
-                };
-                match sent {
-                    Ok(Ok(())) => t.sent += 1,
-                    Ok(Err(e)) => {
-                        t.write_error = Some(format!("at {:.1} s: {e}", since(t0)));
-                        break;
-                    }
-                    Err(_) if whole => {
-                        t.blocked_at_s.get_or_insert(since(t0));
-                    }
-                    Err(_) => {}
-                }
-            }
-            t
-        };
-        let reader = async {
-            let mut t = Flood::default();
-            loop {
-                let ended = match tokio::time::timeout_at(deadline, stream.next()).await {
-                    Err(_) => break,
-                    Ok(Some(Ok(Message::Text(text)))) => {
-                        if let Some(code) = net::error_code(&text) {
-                            *t.errors.entry(code.to_string()).or_default() += 1;
-                        } else if net::state_seq(&text).is_some() {
-                            t.states += 1;
-                        } else {
-                            t.other_frames += 1;
-                        }
-                        None
-                    }
-                    Ok(Some(Ok(Message::Close(f)))) => Some(close_words(f.as_ref())),
-                    Ok(Some(Ok(_))) => None,
-                    Ok(Some(Err(e))) => Some(format!("read failed: {e}")),
-                    Ok(None) => Some("the connection ended".to_string()),
-                };
-                if let Some(why) = ended {
-                    t.dropped_at_s = Some(since(t0));
-                    let _ = closed.set(());
-                    t.dropped = Some(why);
+    let closed = std::cell::OnceCell::new();
+    let writer = async {
+        let messages = flood_messages();
+        let oversize =
+            Message::Text(format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(9000)).into());
+        let mut t = Flood::default();
+        let mut i = 0usize;
+        while TokioInstant::now() < deadline && closed.get().is_none() {
+            let (until, whole) = step(Duration::from_millis(500), deadline);
+            let m = if i % 64 == 63 {
+                oversize.clone()
+            } else {
+                messages[i % messages.len()].clone()
+            };
+            i += 1;
+            let sent = if i.is_multiple_of(32) {
+                tokio::time::timeout_at(until, async {
+                    sink.feed(m).await?;
+                    sink.flush().await
+                })
+                .await
+            } else {
+                tokio::time::timeout_at(until, sink.feed(m)).await
+            };
+            match sent {
+                Ok(Ok(())) => t.sent += 1,
+                Ok(Err(e)) => {
+                    t.write_error = Some(format!("at {:.1} s: {e}", since(t0)));
                     break;
                 }
+                Err(_) if whole => {
+                    t.blocked_at_s.get_or_insert(since(t0));
+                }
+                Err(_) => {}
             }
-            t
-        };
-        let (w, r) = tokio::join!(writer, reader);
-        Flood {
-            sent: w.sent,
-            blocked_at_s: w.blocked_at_s,
-            write_error: w.write_error,
-            ..r
         }
+        t
     };
+    let reader = async {
+        let mut t = Flood::default();
+        loop {
+            let ended = match tokio::time::timeout_at(deadline, stream.next()).await {
+                Err(_) => break,
+                Ok(Some(Ok(Message::Text(text)))) => {
+                    if let Some(code) = net::error_code(&text) {
+                        *t.errors.entry(code.to_string()).or_default() += 1;
+                    } else if net::state_seq(&text).is_some() {
+                        t.states += 1;
+                    } else {
+                        t.other_frames += 1;
+                    }
+                    None
+                }
+                Ok(Some(Ok(Message::Close(f)))) => Some(close_words(f.as_ref())),
+                Ok(Some(Ok(_))) => None,
+                Ok(Some(Err(e))) => Some(format!("read failed: {e}")),
+                Ok(None) => Some("the connection ended".to_string()),
+            };
+            if let Some(why) = ended {
+                t.dropped_at_s = Some(since(t0));
+                let _ = closed.set(());
+                t.dropped = Some(why);
+                break;
+            }
+        }
+        t
+    };
+    let (w, r) = tokio::join!(writer, reader);
+    Flood {
+        sent: w.sent,
+        blocked_at_s: w.blocked_at_s,
+        write_error: w.write_error,
+        ..r
+    }
+}
+
+/// `--flooders` observers, with no token, each sending as fast as it can while reading what
+/// comes back.
+pub(super) async fn flood(ctx: &Ctx) -> (Measured, Outcome) {
+    let mut out = Outcome::default();
+    let n = ctx.flooders;
+    let (opened, failed, _) = open_observers(ctx, n).await;
+    if !failed.is_empty() {
+        out.note(opened_note("flooders", opened.len(), n, &failed));
+    }
+    let deadline = TokioInstant::now() + ctx.secs;
+    let t0 = Instant::now();
+    let attack =
+        futures_util::future::join_all(opened.into_iter().map(|ws| one_flooder(ws, deadline, t0)));
     let (m, result) = ctx.measure(deadline, attack).await;
-    let Some(f) = result else {
-        out.note("the flooder did not finish in time");
+    let Some(flooders) = result else {
+        out.note("the flooders did not finish in time");
         return (m, out);
     };
-    let active = f.dropped_at_s.unwrap_or(m.secs).max(1e-9);
-    let errors: u64 = f.errors.values().sum();
-    out.note(format!(
-        "the flooder (no token) sent {} messages in {active:.1} s ({:.0}/s); it got back {errors} errors{} and {} states",
-        f.sent,
-        f.sent as f64 / active,
-        if f.errors.is_empty() {
-            String::new()
+    for (i, f) in flooders.iter().enumerate() {
+        let who = if n == 1 {
+            "the flooder".to_string()
         } else {
-            format!(" ({})", counts(&f.errors))
-        },
-        f.states
-    ));
-    if let Some(at) = f.blocked_at_s {
-        out.note(format!("its writes blocked from {at:.1} s"));
+            format!("flooder {}", i + 1)
+        };
+        let active = f.dropped_at_s.unwrap_or(m.secs).max(1e-9);
+        let errors: u64 = f.errors.values().sum();
+        out.note(format!(
+            "{who} (no token) sent {} messages in {active:.1} s ({:.0}/s); it got back {errors} errors{}, {} states and {} other frames",
+            f.sent,
+            f.sent as f64 / active,
+            if f.errors.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", counts(&f.errors))
+            },
+            f.states,
+            f.other_frames
+        ));
+        if let Some(at) = f.blocked_at_s {
+            out.note(format!("its writes blocked from {at:.1} s"));
+        }
+        match (&f.dropped_at_s, &f.dropped) {
+            (Some(at), Some(why)) => out.note(format!("{who} dropped after {at:.1} s ({why})")),
+            _ => out.note(format!("{who} was not dropped in {:.0} s", m.secs)),
+        }
+        if let Some(e) = &f.write_error {
+            out.note(format!("its writes failed {e}"));
+        }
     }
-    match (&f.dropped_at_s, &f.dropped) {
-        (Some(at), Some(why)) => out.note(format!("flooder dropped after {at:.1} s ({why})")),
-        _ => out.note(format!("the flooder was not dropped in {:.0} s", m.secs)),
-    }
-    if let Some(e) = &f.write_error {
-        out.note(format!("its writes failed {e}"));
-    }
-    out.detail("flooder", &f);
+    out.detail("flooders", &flooders);
     (m, out)
 }
 

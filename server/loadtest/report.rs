@@ -38,6 +38,7 @@ pub(super) struct Report {
 struct Settings {
     phase_secs: f64,
     observers: usize,
+    flooders: usize,
     slowloris: usize,
     max_rss_mb: f64,
 }
@@ -307,6 +308,7 @@ impl Report {
             settings: Settings {
                 phase_secs: args.phase_secs,
                 observers: args.observers,
+                flooders: args.flooders,
                 slowloris: args.slowloris,
                 max_rss_mb: args.max_rss_mb,
             },
@@ -355,8 +357,13 @@ impl Report {
         );
         let _ = writeln!(
             out,
-            "machine: {} cores, {}; phases of {} s; {} observers; {} slowloris connections",
-            self.machine.nproc, self.machine.cpu_model, s.phase_secs, s.observers, s.slowloris
+            "machine: {} cores, {}; phases of {} s; {} observers, {} flooders, {} slowloris connections",
+            self.machine.nproc,
+            self.machine.cpu_model,
+            s.phase_secs,
+            s.observers,
+            s.flooders,
+            s.slowloris
         );
         let opt = |x: Option<f64>| x.map_or("?".to_string(), |x| format!("{x}"));
         let _ = writeln!(
