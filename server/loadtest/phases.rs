@@ -991,3 +991,78 @@ pub(super) async fn slowloris(ctx: &Ctx) -> (Measured, Outcome) {
     );
     (m, out)
 }
+
+#[cfg(test)]
+mod tests {
+    //! The detectors against a local peer that does what a hardened server would: close a
+    //! client that never reads, answer a slow request with 408, stop reading a flood.
+    use super::*;
+    use tokio::net::TcpListener;
+
+    async fn pair() -> (TcpStream, TcpStream) {
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        let (client, server) = tokio::join!(TcpStream::connect(addr), listener.accept());
+        (client.expect("connect"), server.expect("accept").0)
+    }
+
+    #[tokio::test]
+    async fn a_close_is_seen_without_reading() {
+        let (client, mut server) = pair().await;
+        server.write_all(&[7u8; 4096]).await.expect("write");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert_eq!(peer_closed(&client), None, "unread data is not a close");
+        let t0 = Instant::now();
+        let deadline = TokioInstant::now() + Duration::from_secs(5);
+        let closer = async {
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            drop(server);
+        };
+        let ((dropped, _), ()) = tokio::join!(silent(client, deadline, t0), closer);
+        let (at, _) = dropped.expect("the close is seen");
+        assert!(at < 2.0, "seen after {at} s");
+    }
+
+    #[tokio::test]
+    async fn a_slow_request_sees_the_answer_and_the_close() {
+        let (client, mut server) = pair().await;
+        let t0 = Instant::now();
+        let deadline = TokioInstant::now() + Duration::from_secs(5);
+        let request = Arc::new(b"GET / HTTP/1.1\r\n".to_vec());
+        let answer = async {
+            let mut got = [0u8; 2];
+            server.read_exact(&mut got).await.expect("two bytes");
+            assert_eq!(&got, b"GE");
+            server
+                .write_all(b"HTTP/1.1 408 Request Timeout\r\n\r\n")
+                .await
+                .expect("answer");
+            drop(server);
+        };
+        let (t, ()) = tokio::join!(slow_request(client, request, deadline, t0), answer);
+        assert_eq!(t.response.as_deref(), Some("HTTP/1.1 408 Request Timeout"));
+        assert!(t.closed.is_some());
+        assert!(t.sent >= 2);
+    }
+
+    #[tokio::test]
+    async fn a_ping_flood_sees_backpressure_and_the_drop() {
+        let (client, server) = pair().await;
+        let t0 = Instant::now();
+        let deadline = TokioInstant::now() + Duration::from_secs(5);
+        let capped = AtomicBool::new(false);
+        // The peer never reads for a second (the writes block), then closes.
+        let closer = async {
+            tokio::time::sleep(Duration::from_secs(1)).await;
+            drop(server);
+        };
+        let ((t, _), ()) = tokio::join!(ping_flood(client, deadline, &capped, t0), closer);
+        assert!(t.pings_sent > 0);
+        assert!(
+            t.blocked_at_s.is_some_and(|b| b < 1.0),
+            "{:?}",
+            t.blocked_at_s
+        );
+        assert!(t.dropped.is_some() && t.dropped_at_s.is_some_and(|d| d < 4.0));
+    }
+}
