@@ -48,8 +48,8 @@ pub struct LoadtestArgs {
     /// Observers in the observers phase.
     #[arg(long, default_value_t = 200)]
     observers: usize,
-    /// Flooding clients in the flood phase (two, as in issue 11: on two cores one barely
-    /// shows, two starve the operator).
+    /// Flooding clients in the flood phase (two, as in issue 11: on two cores one leaves the
+    /// operator's median round trip alone, two starve the operator).
     #[arg(long, default_value_t = 2)]
     flooders: usize,
     /// Half-open HTTP connections in the slowloris phase.

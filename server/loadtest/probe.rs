@@ -79,9 +79,11 @@ pub(super) struct Window {
 
 impl Window {
     fn event(&mut self, what: impl std::fmt::Display) {
-        let at = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         if self.events.len() < 50 {
-            self.events.push(format!("{what} at {at:.2} s"));
+            self.events.push(match self.started {
+                Some(s) => format!("{what} at {:.2} s", s.elapsed().as_secs_f64()),
+                None => what.to_string(),
+            });
         }
     }
 }
