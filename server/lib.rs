@@ -19,6 +19,7 @@ pub mod control;
 pub mod fuzzing;
 pub(crate) mod gamepad;
 pub mod geometry;
+pub mod loadtest;
 pub mod modes;
 pub mod natnet;
 pub mod protocol;
