@@ -12,11 +12,15 @@ use serde_json::Value;
 pub const ROSBRIDGE_MAX_INCOMING_BYTES: usize = protocol::MAX_INCOMING_BYTES;
 
 /// One text frame from a rosbridge server: `Some((topic, msg))` for a `publish` op (`msg` still
-/// untyped), `None` for a `status` or any other op.
+/// untyped), `None` for a `status`, a service response or any other op.
 pub fn rosbridge_incoming(text: &str) -> Result<Option<(String, Value)>, String> {
     match protocol::parse_incoming(text) {
         Ok(protocol::Incoming::Publish { topic, msg }) => Ok(Some((topic, msg))),
-        Ok(protocol::Incoming::Status { .. } | protocol::Incoming::Other { .. }) => Ok(None),
+        Ok(
+            protocol::Incoming::Status { .. }
+            | protocol::Incoming::ServiceResponse { .. }
+            | protocol::Incoming::Other { .. },
+        ) => Ok(None),
         Err(e) => Err(e.to_string()),
     }
 }
