@@ -52,7 +52,6 @@ async fn observers_see_the_same_stream_and_cannot_command() {
         json!({"type": "command", "seq": 1, "axes": [1, 0, 0, 0, 0, 0], "deadman": true}),
         json!({"type": "select", "group": 4, "targets": []}),
         json!({"type": "cycle_group"}),
-        json!({"type": "estop"}),
         json!({"type": "reset"}),
     ] {
         o.send(msg.clone()).await;
@@ -207,6 +206,75 @@ async fn estop_latches_until_reset() {
         .state_where(3.0, "moving again", |s| !bases_still(s))
         .await;
     op.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_observer_latches_the_estop_and_cannot_reset_it() {
+    let server = Server::start("config/sim-paper.toml");
+    let mut op = Operator::connect(&server).await;
+    op.select(1, &["dingo.base"]).await;
+    op.arm_and_drive([0.6, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
+    let mut o = connect(&server.ws_url("role=observer")).await;
+    let session = o.hello["session"].as_u64().expect("session");
+    o.send(json!({"type": "estop"})).await;
+    o.frame_where(3.0, "the observer's e-stop acknowledged", |v| {
+        v["type"] == "ack" && v["request"] == "estop"
+    })
+    .await;
+    let s = op
+        .client
+        .state_where(3.0, "the e-stop latched", |s| s["safety"]["estop"] == true)
+        .await;
+    assert_eq!(
+        s["safety"]["estop_by"],
+        json!({"role": "observer", "session": session}),
+        "the state says who stopped"
+    );
+    op.client
+        .state_where(3.0, "the bases stopped", bases_still)
+        .await;
+    // Its reset is refused and changes nothing; the operator's stop does not take the credit.
+    o.send(json!({"type": "reset"})).await;
+    o.error("read_only").await;
+    op.client.send(json!({"type": "estop"})).await;
+    for _ in 0..10 {
+        let s = op.client.state().await;
+        assert_eq!(s["safety"]["estop"], true, "an observer cannot reset");
+        assert_eq!(s["safety"]["estop_by"]["role"], "observer");
+    }
+    op.client.send(json!({"type": "reset"})).await;
+    let s = op
+        .client
+        .state_where(3.0, "the operator's reset", |s| {
+            s["safety"]["estop"] == false
+        })
+        .await;
+    assert_eq!(s["safety"]["estop_by"], Value::Null);
+    op.client.send(json!({"type": "estop"})).await;
+    let s = op
+        .client
+        .state_where(3.0, "the operator's e-stop", |s| {
+            s["safety"]["estop"] == true
+        })
+        .await;
+    assert_eq!(s["safety"]["estop_by"]["role"], "operator");
+    op.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_observer_estop_off_observers_stay_read_only() {
+    let shipped = std::fs::read_to_string("config/sim-paper.toml").expect("read the config");
+    let config = shipped.replacen("[server]\n", "[server]\nobserver_estop = false\n", 1);
+    assert_ne!(config, shipped, "sim-paper.toml has a [server] table");
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("no-observer-estop.toml");
+    std::fs::write(&path, config).expect("write the config");
+    let server = Server::start(path.to_str().expect("a UTF-8 temp path"));
+    let mut o = connect(&server.ws_url("role=observer")).await;
+    o.send(json!({"type": "estop"})).await;
+    o.error("read_only").await;
+    for _ in 0..10 {
+        assert_eq!(o.state().await["safety"]["estop"], false);
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

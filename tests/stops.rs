@@ -51,6 +51,24 @@ async fn an_estop_after_a_burst_of_pings_latches_and_is_acknowledged() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_observer_estop_after_a_flood_of_pings_latches() {
+    let server = Server::start("config/sim-paper.toml");
+    let mut o = connect(&server.ws_url("role=observer")).await;
+    // An observer's messages are rate limited before they are parsed: the stop must not be.
+    let burst = (0..BURST).map(|_| json!({"type": "ping", "t": 0}));
+    o.send_burst(burst.chain([json!({"type": "estop"})])).await;
+    o.frame_where(3.0, "the observer's e-stop acknowledged", |v| {
+        v["type"] == "ack" && v["request"] == "estop"
+    })
+    .await;
+    o.error("rate_limited").await;
+    let s = o
+        .state_where(3.0, "the e-stop latched", |s| s["safety"]["estop"] == true)
+        .await;
+    assert_eq!(s["safety"]["estop_by"]["role"], "observer");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_deadman_release_after_a_burst_is_applied() {
     let server = Server::start("config/sim-paper.toml");
     let mut op = Operator::connect(&server).await;

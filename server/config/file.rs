@@ -265,6 +265,9 @@ pub struct ServerConfig {
     /// Web origins (`http[s]://host[:port]`) whose pages may open a WebSocket besides the
     /// console's own. Default none.
     pub allowed_origins: Vec<String>,
+    /// Any observer may latch the e-stop (never reset it, never move anything), as at every
+    /// station of a machine; `false` keeps observers fully read-only. Default true.
+    pub observer_estop: bool,
 }
 
 impl Default for ServerConfig {
@@ -280,6 +283,7 @@ impl Default for ServerConfig {
             max_observers: 200,
             allowed_hosts: Vec::new(),
             allowed_origins: Vec::new(),
+            observer_estop: true,
         }
     }
 }

@@ -92,6 +92,7 @@ impl ConsoleInfo {
                 command_rate_hz: plan.server.command_rate_hz,
                 max_message_bytes: plan.server.max_message_bytes,
                 max_messages_per_s: plan.server.max_messages_per_s,
+                observer_estop: plan.server.observer_estop,
             },
         }
     }
@@ -173,6 +174,8 @@ pub struct ServerInfo {
     pub max_message_bytes: usize,
     /// Most messages per second before `rate_limited` (stops are never limited).
     pub max_messages_per_s: u32,
+    /// Observers may latch the e-stop (never reset it): `[server] observer_estop`.
+    pub observer_estop: bool,
 }
 
 /// The system, for the 3D view.

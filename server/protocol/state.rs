@@ -200,6 +200,51 @@ pub struct Safety {
     pub freeze: Vec<FreezeState>,
     /// The fraction of the commanded step applied.
     pub step_scale: f64,
+    /// Who latched the e-stop, while it is latched (`null` otherwise).
+    pub estop_by: Option<EstopBy>,
+}
+
+/// Who latched the e-stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+pub struct EstopBy {
+    /// The operator, an observer (`[server] observer_estop`) or the server machine's gamepad.
+    pub role: StopRole,
+    /// The connection's session id (`null` for the server's gamepad).
+    pub session: Option<u64>,
+}
+
+/// Who may send a stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StopRole {
+    /// The operator's connection.
+    Operator,
+    /// An observer's connection.
+    Observer,
+    /// The gamepad plugged into the server machine.
+    ServerGamepad,
+}
+
+impl EstopBy {
+    /// A connection's stop.
+    pub fn session(session: u64, operator: bool) -> EstopBy {
+        EstopBy {
+            role: if operator {
+                StopRole::Operator
+            } else {
+                StopRole::Observer
+            },
+            session: Some(session),
+        }
+    }
+
+    /// The server gamepad's stop.
+    pub fn server_gamepad() -> EstopBy {
+        EstopBy {
+            role: StopRole::ServerGamepad,
+            session: None,
+        }
+    }
 }
 
 /// A limit acting on this tick.

@@ -152,6 +152,7 @@ fn ticks(
     let mut poses: Vec<Option<Stamped>> = vec![None; m];
     let mut last_world_from_base: Vec<Option<Iso>> = vec![None; m];
     let mut stops_applied = 0u64;
+    let mut estop_by = None;
     tracing::info!(rate_hz, "control loop started");
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
@@ -187,8 +188,16 @@ fn ticks(
             truth,
         } = backends.tick(&mut controller, now, operator, events, &mut poses);
         if stop_now {
+            // The first stop since the e-stop was last clear latched it: that sender is shown.
+            let sender = desk.stop_sender(stops_applied, stops);
+            if estop_by.is_none() {
+                estop_by = sender;
+            }
             // The e-stop's own result (always Ok) has no one waiting on the queue.
             stops_applied = stops;
+        }
+        if !out.safety.estop {
+            estop_by = None;
         }
         let queued_results = &out.event_results[usize::from(stop_now)..];
         for (reply, result) in replies.into_iter().zip(queued_results.iter()) {
@@ -224,6 +233,7 @@ fn ticks(
             stats: stats.clone(),
             object_axes: controller.object_axes(),
             stops_applied,
+            estop_by,
             output: out,
         };
         snapshots.send_replace(Arc::new(snapshot));

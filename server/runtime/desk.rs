@@ -8,10 +8,11 @@
 
 use crate::control::safety::{OperatorCommand, OperatorInput};
 use crate::control::{Event, EventError};
-use crate::protocol::state::OperatorInfo;
+use crate::protocol::state::{EstopBy, OperatorInfo};
 use crate::protocol::{
     Command, InputSource, ProtocolError, Role, RoleName, RoleReason, ServerMessage,
 };
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use tokio::sync::{mpsc, oneshot};
@@ -32,6 +33,10 @@ pub(crate) const GAMEPAD_SESSION: u64 = 0;
 
 /// Capacity of the request queue; beyond it requests are refused with `busy`.
 pub(crate) const REQUEST_QUEUE: usize = 64;
+
+/// E-stop requests whose sender is remembered until the loop applies them (a flood of more
+/// between two ticks forgets the oldest senders, never a stop).
+const STOP_SENDERS: usize = 32;
 
 #[derive(Debug, Default)]
 struct State {
@@ -99,6 +104,8 @@ pub(crate) struct Desk {
     /// E-stop requests so far: the loop latches the e-stop whenever this moves on. A stop is a
     /// counter, not a queued message, so no queue, rate limit or lock order can lose it.
     stops: AtomicU64,
+    /// Who sent the latest e-stop requests, by request number.
+    stop_senders: Mutex<VecDeque<(u64, EstopBy)>>,
     next_session: AtomicU64,
     sessions: AtomicUsize,
     requests: mpsc::Sender<Request>,
@@ -123,6 +130,7 @@ impl Desk {
                 token,
                 tick: AtomicU64::new(0),
                 stops: AtomicU64::new(0),
+                stop_senders: Mutex::new(VecDeque::with_capacity(STOP_SENDERS)),
                 next_session: AtomicU64::new(1),
                 sessions: AtomicUsize::new(0),
                 requests: tx,
@@ -256,11 +264,31 @@ impl Desk {
         Ok(())
     }
 
-    /// Latches the e-stop on the loop's next tick, whoever asks (the caller checks who may).
-    /// Returns the request's number: the e-stop is applied once
-    /// [`Snapshot::stops_applied`](super::snapshot::Snapshot) reaches it.
-    pub(crate) fn request_stop(&self) -> u64 {
-        self.stops.fetch_add(1, Ordering::SeqCst) + 1
+    /// Latches the e-stop on the loop's next tick, whoever asks (the caller checks who may);
+    /// `by` is remembered so the state can say who latched it. Returns the request's number:
+    /// the e-stop is applied once [`Snapshot::stops_applied`](super::snapshot::Snapshot)
+    /// reaches it.
+    pub(crate) fn request_stop(&self, by: EstopBy) -> u64 {
+        let mut senders = self.stop_senders.lock().unwrap_or_else(|p| p.into_inner());
+        // Numbered under the lock, so the senders stay in request order.
+        let n = self.stops.fetch_add(1, Ordering::SeqCst) + 1;
+        if senders.len() == STOP_SENDERS {
+            senders.pop_front();
+        }
+        senders.push_back((n, by));
+        n
+    }
+
+    /// Who sent the first of the e-stop requests `after + 1 ..= upto` (the one that latched
+    /// the e-stop), forgetting every sender up to `upto`; `None` if it is no longer known.
+    pub(crate) fn stop_sender(&self, after: u64, upto: u64) -> Option<EstopBy> {
+        let mut senders = self.stop_senders.lock().unwrap_or_else(|p| p.into_inner());
+        let first = senders
+            .iter()
+            .find(|(n, _)| *n > after && *n <= upto)
+            .map(|(_, by)| *by);
+        senders.retain(|(n, _)| *n > upto);
+        first
     }
 
     /// The number of e-stop requests so far (read by the loop every tick).
@@ -379,7 +407,7 @@ impl Desk {
         event: Event,
     ) -> Result<oneshot::Receiver<Result<(), EventError>>, ProtocolError> {
         if event == Event::Estop {
-            self.request_stop();
+            self.request_stop(EstopBy::server_gamepad());
             let (reply, rx) = oneshot::channel();
             let _ = reply.send(Ok(()));
             return Ok(rx);
@@ -594,6 +622,26 @@ mod tests {
             .map_err(|e| e.code),
             Err("source_inactive")
         );
+    }
+
+    #[test]
+    fn the_sender_of_the_stop_that_latched_is_known() {
+        let (desk, _rx) = Desk::new("t".into());
+        let observer = EstopBy::session(7, false);
+        assert_eq!(desk.request_stop(observer), 1);
+        assert_eq!(desk.request_stop(EstopBy::session(2, true)), 2);
+        assert_eq!(
+            desk.stop_sender(0, 2),
+            Some(observer),
+            "the first one latched"
+        );
+        assert_eq!(desk.stop_sender(0, 2), None, "and is then forgotten");
+        for _ in 0..2 * STOP_SENDERS {
+            desk.request_stop(observer);
+        }
+        let n = desk.request_stop(EstopBy::server_gamepad());
+        assert_eq!(n, 3 + 2 * STOP_SENDERS as u64);
+        assert_eq!(desk.stop_sender(n - 1, n), Some(EstopBy::server_gamepad()));
     }
 
     #[test]

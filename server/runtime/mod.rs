@@ -259,6 +259,7 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
         stats: Default::default(),
         object_axes: c.object_axes(),
         stops_applied: 0,
+        estop_by: None,
     }
 }
 

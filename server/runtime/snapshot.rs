@@ -10,8 +10,8 @@ use crate::control::{Freeze, TickOutput};
 use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
 use crate::modes::describe;
 use crate::protocol::state::{
-    ArmState, BaseState, Clients, FormationError, FreezeCode, FreezeState, LimitState, ModeState,
-    ObjectAxes, ObjectState, Pose, Robot, Safety, State, StrainSource,
+    ArmState, BaseState, Clients, EstopBy, FormationError, FreezeCode, FreezeState, LimitState,
+    ModeState, ObjectAxes, ObjectState, Pose, Robot, Safety, State, StrainSource,
 };
 pub(crate) use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
 use crate::sets::ArmSet;
@@ -47,6 +47,8 @@ pub(crate) struct Snapshot {
     pub object_axes: (AxesFrame, AxesFrame),
     /// E-stop requests latched so far (see [`Desk::request_stop`](super::desk::Desk::request_stop)).
     pub stops_applied: u64,
+    /// Who latched the e-stop, while it is latched.
+    pub estop_by: Option<EstopBy>,
 }
 
 fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
@@ -214,6 +216,7 @@ impl Snapshot {
                 .collect(),
             freeze: out.freeze.iter().map(|f| freeze_state(system, f)).collect(),
             step_scale: out.step_scale,
+            estop_by: self.estop_by.filter(|_| out.safety.estop),
         };
         State {
             seq,

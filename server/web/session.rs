@@ -11,7 +11,9 @@
 //!
 //! Reads are size- and rate-limited; every refused message gets an `error` frame and changes
 //! nothing; a client that keeps sending at more than twice the rate is disconnected (close
-//! code 1008), a frame over [`TRANSPORT_LIMIT`] closes with 1009. Writes come from the shared
+//! code 1008), a frame over [`TRANSPORT_LIMIT`] closes with 1009. Stops are never limited:
+//! the operator's e-stop and deadman release, and (with `[server] observer_estop`, the
+//! default) an observer's e-stop, the only thing an observer may do. Writes come from the shared
 //! state stream (a bounded queue per client that drops the oldest state) and a small queue of
 //! direct replies; the socket's own write buffer is bounded too, so a client that does not read
 //! (even one flooding WebSocket pings) costs a bounded amount of memory.
@@ -24,6 +26,7 @@
 
 use super::App;
 use crate::protocol::client::{Claim, Ping};
+use crate::protocol::state::EstopBy;
 use crate::protocol::{
     Ack, AckedRequest, ClientMessage, Pong, ProtocolError, Role, RoleName, RoleReason,
     ServerMessage,
@@ -466,9 +469,23 @@ async fn read_loop(
             Some(Ok(Message::Close(_))) | None => return Ended::quietly("closed by the client"),
             Some(Err(e)) => return read_error(e),
         };
-        // Observers send nothing that must get through: the rate limit comes before decoding,
-        // so a flooding observer costs no parsing.
         let operator = app.desk.is_operator(id);
+        // An observer's only message that must get through is an e-stop (with
+        // `[server] observer_estop`): one is told apart cheaply — a short frame, decoded — and
+        // carried out before any rate limit. It still counts against the rate, so a flood of
+        // them is closed, but only after the stop.
+        if !operator && app.config.observer_estop && is_estop(&text) {
+            let allowed = bucket.take();
+            if let Err(e) = handle(ClientMessage::Estop {}, id, ip, app, &direct) {
+                reply(e.to_json());
+            }
+            if !allowed && bucket.flooding() {
+                return flooded(id, &bucket);
+            }
+            continue;
+        }
+        // Observers send nothing else that must get through: the rate limit comes before
+        // decoding, so a flooding observer costs no parsing.
         if !operator && !bucket.take() {
             if bucket.flooding() {
                 return flooded(id, &bucket);
@@ -510,6 +527,17 @@ async fn read_loop(
             reply(e.to_json());
         }
     }
+}
+
+/// The longest text an `estop` is looked for in: `{"type":"estop"}` with room for spaces.
+const ESTOP_TEXT_MAX: usize = 64;
+
+/// Whether `text` is an `estop` message: a short frame that decodes to one (bounded work, so
+/// it may come before the rate limit).
+fn is_estop(text: &str) -> bool {
+    text.len() <= ESTOP_TEXT_MAX
+        && text.contains("estop")
+        && matches!(ClientMessage::decode(text), Ok(ClientMessage::Estop {}))
 }
 
 fn rate_limited(bucket: &mut Bucket, reply: &impl Fn(String)) {
@@ -604,7 +632,9 @@ fn handle(
     direct: &mpsc::Sender<String>,
 ) -> Result<(), ProtocolError> {
     let desk = &app.desk;
-    if msg.needs_operator() && !desk.is_operator(id) {
+    let operator = desk.is_operator(id);
+    let observer_stop = app.config.observer_estop && matches!(msg, ClientMessage::Estop {});
+    if msg.needs_operator() && !operator && !observer_stop {
         return Err(ProtocolError::new(
             "read_only",
             "you are an observer: commands are refused (claim the operator role with the token)",
@@ -615,7 +645,11 @@ fn handle(
             return desk.browser_command(id, command, app.clock.now());
         }
         ClientMessage::Estop {} => {
-            acknowledge_stop(app, desk.request_stop(), direct.clone());
+            let n = desk.request_stop(EstopBy::session(id, operator));
+            if !operator {
+                tracing::warn!(session = id, %ip, "an observer latched the e-stop");
+            }
+            acknowledge_stop(app, n, direct.clone());
             return Ok(());
         }
         ClientMessage::Ping(Ping { t }) => {
@@ -709,6 +743,19 @@ mod tests {
             b.flooding(),
             "51 refused: more than the rate lets through in 5 s"
         );
+    }
+
+    #[test]
+    fn an_estop_is_told_apart_cheaply() {
+        assert!(is_estop(r#"{"type":"estop"}"#));
+        assert!(is_estop(r#" { "type" : "estop" } "#));
+        assert!(!is_estop(r#"{"type":"reset"}"#));
+        assert!(
+            !is_estop(r#"{"type":"estop","x":1}"#),
+            "what the decoder refuses"
+        );
+        let long = format!(r#"{{"type":"estop"{}}}"#, " ".repeat(ESTOP_TEXT_MAX));
+        assert!(!is_estop(&long), "longer than any estop needs");
     }
 
     #[test]
