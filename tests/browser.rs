@@ -1,12 +1,15 @@
 //! The web console in a real browser: starts the real `coop-teleop` binary on a free port and
-//! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir> <tuned-url> <tuned-json>`
-//! (headless Chromium through playwright-core), which loads the operator and observer pages and
-//! checks them end to end. A second console runs the paper's simulation with the rules the UI
-//! takes from `hello` changed from their defaults ([`TUNED`]): the page must follow them.
+//! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir> <tuned-url> <tuned-json>
+//! <mortal-url> <mortal-pid>` (headless Chromium through playwright-core), which loads the
+//! operator and observer pages and checks them end to end, at desktop, tablet and phone sizes.
+//! A second console runs the paper's simulation with the rules the UI takes from `hello` changed
+//! from their defaults ([`TUNED`]): the page must follow them. A third one is there to be killed
+//! (browser.mjs sends it SIGKILL): the page must show it lost the server.
 //! Needs Node.js 20+ with npm (the preflight runs `npm ci` in `web/` when playwright-core is
 //! missing or older than `web/package-lock.json`) and Chromium (`CHROMIUM` or
 //! `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
-//! The operator view's screenshot is kept as `tests/artifacts/operator-view.png`.
+//! The operator view's screenshot is kept as `tests/artifacts/operator-view.png`, and one per
+//! layout as `tests/artifacts/layout-WxH.png`.
 
 mod common;
 
@@ -152,6 +155,7 @@ fn web_console_in_headless_chromium() {
     let tuned_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-tuned.toml");
     write_tuned_config(&tuned_config);
     let tuned = common::Server::start(tuned_config.to_str().expect("a UTF-8 temp path"));
+    let mortal = common::Server::start_with(&["serve"]);
     let token = common::TOKEN;
     let artifacts = root.join("tests/artifacts");
     std::fs::create_dir_all(&artifacts).expect("create tests/artifacts");
@@ -161,6 +165,7 @@ fn web_console_in_headless_chromium() {
         .args([base.as_str(), token])
         .arg(&artifacts)
         .args([tuned.url(""), tuned_json()])
+        .args([mortal.url(""), mortal.pid().to_string()])
         .current_dir(root.join("web"))
         .env("CHROMIUM", &chromium)
         .stdout(Stdio::piped())
@@ -195,6 +200,7 @@ fn web_console_in_headless_chromium() {
     let stderr = err_reader.join().unwrap_or_default();
     drop(server);
     drop(tuned);
+    drop(mortal);
     match status {
         Some(s) if s.success() => {
             print!("{stdout}");

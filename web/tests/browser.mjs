@@ -1,10 +1,13 @@
 // browser.mjs — end-to-end checks of the web console in headless Chromium (playwright-core),
 // against running servers:
-//   node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json>
+//   node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid>
 // Run by `cargo test --test browser` (tests/browser.rs), which starts the real server binary
-// twice: on its default config, and (<tuned-url>, same token) on one whose watchdog, command rate
-// and strain thresholds differ from the defaults (<tuned-json>: {watchdog_s, command_rate_hz,
-// warn_m, freeze_m}), where the page must follow its hello rather than the defaults.
+// three times: on its default config; (<tuned-url>, same token) on one whose watchdog, command
+// rate and strain thresholds differ from the defaults (<tuned-json>: {watchdog_s,
+// command_rate_hz, warn_m, freeze_m}), where the page must follow its hello rather than the
+// defaults; and (<mortal-url>) one this script kills (SIGKILL to <mortal-pid>) to see the page
+// show that its server is gone. Layouts are checked at 1920×1080, 1280×720, 1024×768 (touch)
+// and 390×844 (touch), each kept as a screenshot.
 // The gamepad is emulated by an init script (headless Chromium has none); the on-screen stick is
 // dragged with the mouse and with two touch points; state is read from the page's own stream
 // and from raw WebSockets. Exits non-zero with a message naming the failed check.
@@ -14,9 +17,9 @@ import { existsSync, mkdirSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
 
-const [base, token, artifacts, tunedBase, tunedJson] = process.argv.slice(2);
-if (!base || !token || !artifacts || !tunedBase || !tunedJson) {
-  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json>');
+const [base, token, artifacts, tunedBase, tunedJson, mortalBase, mortalPid] = process.argv.slice(2);
+if (!base || !token || !artifacts || !tunedBase || !tunedJson || !mortalBase || !mortalPid) {
+  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid>');
   process.exit(2);
 }
 const tuned = JSON.parse(tunedJson);
@@ -37,7 +40,13 @@ function gamepadInit() {
   const pad = {
     id: 'Emulated standard gamepad (coop-teleop test)', index: 0, connected: true, mapping: 'standard',
     axes: [0, 0, 0, 0], buttons: Array.from({ length: 17 }, () => ({ pressed: false, touched: false, value: 0 })),
-    timestamp: 0, vibrationActuator: null,
+    timestamp: 0,
+    // An emulated rumble motor: it records every effect asked of it.
+    vibrationActuator: {
+      type: 'dual-rumble', effects: [],
+      playEffect(type, params) { this.effects.push({ type, ...params }); return Promise.resolve('complete'); },
+      reset() { return Promise.resolve('complete'); },
+    },
   };
   let present = true;
   Object.defineProperty(Navigator.prototype, 'getGamepads', {
@@ -52,6 +61,7 @@ function gamepadInit() {
   window.__pad = {
     axis(i, v) { pad.axes[i] = v; pad.timestamp = performance.now(); },
     button(i, on) { pad.buttons[i] = { pressed: on, touched: on, value: on ? 1 : 0 }; pad.timestamp = performance.now(); },
+    get effects() { return pad.vibrationActuator.effects; },
     disconnect() { present = false; pad.connected = false; announce('gamepaddisconnected'); },
     connect() { present = true; pad.connected = true; announce('gamepadconnected'); },
   };
@@ -140,10 +150,10 @@ async function commandRate(page, ms = 2000) {
   return (c1[1] - c0[1]) / (c1[0] - c0[0]);
 }
 /** Opens the operator page of the server at `url` in `ctx` and waits until it operates. */
-async function operate(ctx, url, name) {
+async function operate(ctx, url, name, takeover = false) {
   const page = await ctx.newPage();
   watchConsole(page, name);
-  await page.goto(`${url}/?token=${encodeURIComponent(token)}`);
+  await page.goto(`${url}/?token=${encodeURIComponent(token)}${takeover ? '&takeover=1' : ''}`);
   await until(page, () => window.coopTeleop?.role === 'operator' && window.coopTeleop.state && window.coopTeleop.conn.status === 'open', null, `the ${name} page to connect as operator`);
   return page;
 }
@@ -199,7 +209,12 @@ async function tunedFractionLimit(page) {
     window.__fractionLimits = [];
     window.coopTeleop.conn.addEventListener('state', (e) => {
       const fractions = e.detail.safety.limits.filter((l) => l.unit === 'fraction');
-      if (fractions.length) window.__fractionLimits.push({ fractions, shown: document.querySelector('#st-limits').textContent });
+      if (fractions.length) {
+        window.__fractionLimits.push({
+          fractions, scale: e.detail.safety.step_scale, shown: document.querySelector('#st-limits').textContent,
+          strip: document.querySelector('#alerts').textContent, limited: !!document.querySelector('#alerts [data-kind="limited"]'),
+        });
+      }
     });
   });
   await page.keyboard.press('Digit1');
@@ -211,13 +226,20 @@ async function tunedFractionLimit(page) {
   await until(page, () => window.__fractionLimits.length > 0, null, 'a base_accel (fraction) limit while husky.base starts at full stick');
   await page.keyboard.up('KeyW');
   await page.keyboard.up('Space');
-  for (const { fractions, shown } of await page.evaluate(() => window.__fractionLimits)) {
+  const records = await page.evaluate(() => window.__fractionLimits);
+  for (const { fractions, shown } of records) {
     for (const l of fractions) {
-      const line = new RegExp(`${l.part} ${l.kind.replace(/_/g, ' ')} · margin [−-]?\\d+ % of the limit`);
-      check(line.test(shown), `the ${l.kind} limit (margin ${l.margin} of the limit) reads as a percentage of the limit, not as m/s or a bare number (shown: "${shown}")`);
+      // Up to twice the limit as a percentage of it, beyond as how many times the limit was asked.
+      const margin = l.margin < -1 ? `asked ${Math.round(1 - l.margin)}× the limit` : `[−-]?\\d+ % of the limit`;
+      const line = new RegExp(`${l.part} ${l.kind.replace(/_/g, ' ')} · ${margin}`);
+      check(line.test(shown), `the ${l.kind} limit (margin ${l.margin} of the limit) reads "${margin}", not a bare number (shown: "${shown}")`);
     }
   }
-  log(`tuned console: husky.base at full stick from rest, Safety panel: "${await page.evaluate(() => window.__fractionLimits[0].shown)}"`);
+  const limited = records.filter((r) => r.limited);
+  check(limited.length > 0 && limited.every((r) => /LIMITED — (\d+ % of the step applied · )?husky\.base /.test(r.strip)),
+    `the strip reads LIMITED with the step applied and the limit while it acts (strips: ${JSON.stringify(records.slice(0, 3).map((r) => r.strip))})`);
+  check(!records.some((r) => /ENABLED — moving/.test(r.strip)), 'the strip never claims "ENABLED — moving" while a limit acts');
+  log(`tuned console: husky.base at full stick from rest, Safety panel: "${records[0].shown}"; strip: "${limited[0].strip}"`);
 }
 
 async function tunedStrain(page) {
@@ -235,10 +257,120 @@ async function tunedStrain(page) {
     const o = window.coopTeleop.state.object;
     return o.held && o.grasp_strain > t.warn_m && o.grasp_strain < 0.002 && document.querySelector('#st-strain').dataset.level === 'warn';
   }, tuned, `the grasp strain row to be amber above warn_m = ${tuned.warn_m} m`);
+  await until(page, () => /STRAIN — the grasp is/.test(document.querySelector('#alerts [data-kind="strain"]')?.textContent ?? ''), null, 'the strip to read STRAIN above warn_m');
   const guard = await text(page, '#st-guard');
   const mm = (m) => `${Number((m * 1000).toPrecision(3))} mm`;
   check(guard.includes(mm(tuned.warn_m)) && guard.includes(mm(tuned.freeze_m)), `the Strain guard row states both thresholds (shown: "${guard}")`);
-  log(`tuned console: strain ${(await text(page, '#st-strain'))} amber; guard "${guard}"`);
+  log(`tuned console: strain ${(await text(page, '#st-strain'))} amber; guard "${guard}"; strip "${await text(page, '#alerts')}"`);
+}
+
+/** Sizes a lab uses: a big screen, a laptop, a tablet and a phone (the last two by touch). */
+const LAYOUTS = [
+  { width: 1920, height: 1080, touch: false, view: 0.45 },
+  { width: 1280, height: 720, touch: false, view: 0.45 },
+  { width: 1024, height: 768, touch: true, view: 0.5 },
+  { width: 390, height: 844, touch: true, view: 0 },
+];
+
+/**
+ * Each layout, operating: no horizontal overflow; the deadman, both sticks and the e-stop
+ * inside the viewport; the 3D view's share of the height; on touch layouts every control of
+ * the deck and the top bar at least 44 px each way. A screenshot of each is kept.
+ */
+async function layoutChecks() {
+  for (const L of LAYOUTS) {
+    step = `layout ${L.width}×${L.height}`;
+    const ctx = await browser.newContext({ viewport: { width: L.width, height: L.height }, hasTouch: L.touch, isMobile: L.touch && L.width < 600 });
+    const page = await operate(ctx, base, `operator ${L.width}×${L.height}`, true);
+    await sleep(500);
+    const m = await page.evaluate(() => {
+      const box = (sel) => { const n = document.querySelector(sel); if (!n) return null; const r = n.getBoundingClientRect(); return { x: r.x, y: r.y, w: r.width, h: r.height }; };
+      const small = [...document.querySelectorAll('#deck button, #deck .stick-base, #topbar button, #view-tools button')]
+        .filter((n) => n.offsetParent !== null)
+        .map((n) => { const r = n.getBoundingClientRect(); return { id: n.id || n.textContent.trim().slice(0, 16), w: Math.round(r.width), h: Math.round(r.height) }; })
+        .filter((r) => r.w < 44 || r.h < 44);
+      return {
+        inner: [innerWidth, innerHeight], scroll: [document.documentElement.scrollWidth, document.documentElement.scrollHeight],
+        boxes: Object.fromEntries(['#btn-deadman', '#stick-left .stick-base', '#stick-right .stick-base', '#btn-estop', '#mode-group'].map((sel) => [sel, box(sel)])),
+        view: box('#view'), small,
+      };
+    });
+    const [iw, ih] = m.inner;
+    check(m.scroll[0] <= iw && m.scroll[1] <= ih, `no overflow (page ${m.scroll.join('×')} in ${iw}×${ih})`);
+    for (const [sel, b] of Object.entries(m.boxes)) {
+      check(b && b.w > 0 && b.x >= 0 && b.y >= 0 && b.x + b.w <= iw + 0.5 && b.y + b.h <= ih + 0.5, `${sel} inside the viewport (${JSON.stringify(b)})`);
+    }
+    check(m.view.h >= L.view * ih, `the 3D view keeps at least ${L.view * 100} % of the height (${Math.round(m.view.h)} of ${ih} px)`);
+    if (L.touch) check(m.small.length === 0, `touch targets of at least 44 px (smaller: ${JSON.stringify(m.small)})`);
+    await page.screenshot({ path: join(artifacts, `layout-${L.width}x${L.height}.png`) });
+    log(`${L.width}×${L.height}: no overflow; deadman, sticks, e-stop on screen; view ${Math.round(m.view.h)} px (${Math.round((100 * m.view.h) / ih)} %)${L.touch ? '; touch targets ≥ 44 px' : ''}`);
+    await ctx.close();
+  }
+  step = 'observer at phone size';
+  const ctx = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true });
+  const page = await ctx.newPage();
+  watchConsole(page, 'phone observer');
+  await page.goto(`${base}/`);
+  await until(page, () => window.coopTeleop?.role === 'observer' && window.coopTeleop.state, null, 'the phone observer to connect');
+  const ob = await page.evaluate(() => { const r = document.querySelector('#btn-observer-estop').getBoundingClientRect(); return { r: [r.x, r.y, r.width, r.height], sw: document.documentElement.scrollWidth }; });
+  check(ob.sw <= 390 && ob.r[0] >= 0 && ob.r[0] + ob.r[2] <= 390 && ob.r[3] >= 44, `the observer's stop button on screen, 44 px tall, no overflow (${JSON.stringify(ob)})`);
+  await page.screenshot({ path: join(artifacts, 'layout-390x844-observer.png') });
+  await ctx.close();
+  log('phone observer: stop button on screen');
+}
+
+/** A cold load (empty cache) of the console, every byte on the wire counted. */
+async function coldLoad() {
+  step = 'cold load under 800 KB on the wire';
+  const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const sizes = [];
+  ctx.on('requestfinished', (req) => sizes.push(req.sizes().then((z) => ({ url: req.url(), bytes: z.responseBodySize + z.responseHeadersSize, enc: null })).catch(() => null)));
+  const page = await ctx.newPage();
+  watchConsole(page, 'cold load');
+  const gz = [];
+  page.on('response', (r) => { if (/three\.core\.js/.test(r.url())) gz.push(r.headers()['content-encoding'] ?? 'none', r.headers()['cache-control'] ?? ''); });
+  await page.goto(`${base}/`);
+  await until(page, () => window.coopTeleop?.state && window.coopTeleop.world.fitted, null, 'the page to load and draw');
+  await sleep(500);
+  const all = (await Promise.all(sizes)).filter(Boolean);
+  const total = all.reduce((a, r) => a + r.bytes, 0);
+  check(all.some((r) => /three\.core\.js/.test(r.url)) && all.some((r) => /link\.worker\.js/.test(r.url)), `the count covers three.js and the worker (${all.map((r) => r.url).join(', ')})`);
+  check(gz[0] === 'gzip' && /immutable/.test(gz[1]), `three.core.js comes gzip-compressed and immutable under its hashed path (${gz.join(', ')})`);
+  check(total < 800 * 1024, `a cold load under 800 KB (${(total / 1024).toFixed(0)} KB in ${all.length} responses)`);
+  await ctx.close();
+  log(`cold load: ${(total / 1024).toFixed(0)} KB on the wire in ${all.length} responses (three.js gzip, immutable)`);
+}
+
+/** The server dies: the view is veiled (pixels), the panel marked stale, nothing claims enabled. */
+async function staleVeil() {
+  step = 'the server dies: the view is visibly stale';
+  const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const page = await ctx.newPage();
+  page.on('pageerror', (e) => consoleErrors.push(`mortal operator: page error: ${e.message}`));
+  await page.goto(`${mortalBase}/?token=${encodeURIComponent(token)}`);
+  await until(page, () => window.coopTeleop?.role === 'operator' && window.coopTeleop.state && window.coopTeleop.world.fitted, null, 'the page to operate the mortal server');
+  await sleep(400);
+  const redness = async () => {
+    const img = decodePng(await (await page.$('#view')).screenshot());
+    let r = 0; let b = 0; const n = img.width * img.height;
+    for (let i = 0; i < img.data.length; i += img.bpp) { r += img.data[i]; b += img.data[i + 2]; }
+    return { r: r / n, b: b / n };
+  };
+  const before = await redness();
+  process.kill(Number(mortalPid), 'SIGKILL');
+  await until(page, () => document.body.classList.contains('stale') && window.coopTeleop.conn.status !== 'open', null, 'the page to see the server gone');
+  await sleep(300);
+  const after = await redness();
+  check(before.b > before.r && after.r > after.b, `the veil is drawn over the 3D view (mean red/blue before ${before.r.toFixed(0)}/${before.b.toFixed(0)}, after ${after.r.toFixed(0)}/${after.b.toFixed(0)})`);
+  const shown = await page.evaluate(() => ({
+    strip: document.querySelector('#alerts').textContent, deadman: document.querySelector('#btn-deadman').textContent,
+    side: getComputedStyle(document.querySelector('#side')).opacity, veil: document.querySelector('.stale-veil').textContent,
+  }));
+  check(/CONNECTION LOST/.test(shown.strip) && !/ENABLED|No operator/.test(shown.strip), `the strip says the link is lost and claims nothing else (${shown.strip})`);
+  check(/NO LINK/.test(shown.deadman) && Number(shown.side) < 0.6 && /NO LIVE DATA/.test(shown.veil), `deadman "NO LINK", the panel dimmed, the veil says NO LIVE DATA (${JSON.stringify(shown)})`);
+  await page.screenshot({ path: join(artifacts, 'stale-veil.png') });
+  await ctx.close();
+  log(`server killed: veil on top (red/blue ${after.r.toFixed(0)}/${after.b.toFixed(0)}), "${shown.veil}", deadman "${shown.deadman.trim()}"`);
 }
 
 const browser = await chromium.launch({
@@ -306,7 +438,7 @@ try {
   await op.evaluate(() => window.__pad.button(4, true)); // LB: deadman
   await until(op, (x0) => { const s = window.coopTeleop.state; return s.safety.deadman && s.object.held && s.object.center[0] > x0 + 0.015; },
     s0.object.center[0], 'the object centre to move +x with the stick up and LB held');
-  await until(op, () => document.querySelector('#btn-deadman').dataset.state === 'enabled', null, 'the deadman button to show ENABLED');
+  await until(op, () => ['enabled', 'moving', 'limited'].includes(document.querySelector('#btn-deadman').dataset.state), null, 'the deadman button to show ENABLED, MOVING or LIMITED');
   check(await op.evaluate(() => ['husky', 'dingo'].every((u) => window.coopTeleop.world.units.get(u).arm.shell.visible)), 'Reach shows the shells of both arms in group 4');
   await op.click('#btn-reach');
   await op.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
@@ -374,6 +506,17 @@ try {
   await until(op, () => window.coopTeleop.state.mode.targets.join() === 'dingo.base', null, 'group 1 on dingo.base');
   log('3D click → husky.base; list → dingo.base; group 5 set picked and applied with dingo leading');
 
+  step = 'the gamepad rumbles when a limit starts acting';
+  await op.evaluate(() => { window.__pad.effects.length = 0; window.__limitSeen = false; window.coopTeleop.conn.addEventListener('state', (e) => { if (e.detail.safety.limits.length) window.__limitSeen = true; }); });
+  await op.evaluate(() => window.__pad.button(4, true)); // LB
+  await until(op, () => window.coopTeleop.state.safety.deadman && !window.coopTeleop.state.safety.rearm, null, 'the deadman held and armed');
+  await op.evaluate(() => window.__pad.axis(1, -1)); // full stick forward from rest: dingo.base's acceleration limit acts
+  await until(op, () => window.__limitSeen, null, 'a limit to act on dingo.base at full stick from rest');
+  await until(op, () => window.__pad.effects.some((e) => e.type === 'dual-rumble'), null, 'a dual-rumble effect on the emulated actuator');
+  await op.evaluate(() => { window.__pad.axis(1, 0); window.__pad.button(4, false); });
+  await until(op, () => window.coopTeleop.state.robots.every((r) => !r.base || r.base.cmd.every((v) => v === 0)), null, 'the bases to stop');
+  log(`rumble: ${JSON.stringify(await op.evaluate(() => window.__pad.effects[0]))} when the limit began`);
+
   step = 'on-screen stick drives a base in group 1 (mouse)';
   const stick = await op.$('#stick-left .stick-base');
   const box = await stick.boundingBox();
@@ -421,6 +564,17 @@ try {
   await op.evaluate(() => window.__pad.button(4, false));
   await until(op, () => !window.coopTeleop.state.safety.rearm, null, 're-armed by the release');
   log('e-stop: latched with a red banner, cleared by Start, deadman release asked for and done');
+
+  step = 'Esc is the e-stop for the operator, and it closes the help so its banner shows';
+  await op.keyboard.press('KeyH');
+  await until(op, () => !document.querySelector('#help').hidden, null, 'the help open');
+  check(/Esc is the E-STOP/.test(await text(op, '#help-esc')), 'the help says Esc is the e-stop');
+  await op.keyboard.press('Escape');
+  await until(op, () => window.coopTeleop.state.safety.estop && document.querySelector('#help').hidden && !!document.querySelector('.alert-estop'), null, 'Esc to latch the e-stop, close the help and show the banner');
+  check((await text(op, '.alert-estop')).includes('by you'), `the banner says who stopped (shown: "${await text(op, '.alert-estop')}")`);
+  await op.keyboard.press('Enter');
+  await until(op, () => !window.coopTeleop.state.safety.estop, null, 'Enter to reset');
+  log('operator: Esc with the help open → e-stop latched, help closed, banner "by you"; Enter reset it');
 
   step = 'help overlay, speed scale, remapping saved in the browser';
   await tap(op, 8); // Back
@@ -489,6 +643,26 @@ try {
   check((await S(op)).mode.group === 1, 'the refused request changed nothing');
   log('observer: same mode, no controls, forced command → read_only, raw socket → read_only');
 
+  step = 'observer: Esc closes the help and stops nothing; the stop button latches the e-stop; reset is refused';
+  await obs.keyboard.press('KeyH');
+  await until(obs, () => !document.querySelector('#help').hidden, null, 'the observer help open');
+  check(/Esc closes this window/.test(await text(obs, '#help-esc')), 'the observer help says Esc closes it');
+  await obs.keyboard.press('Escape');
+  await until(obs, () => document.querySelector('#help').hidden, null, 'Esc to close the observer help');
+  await sleep(300);
+  check(!(await S(obs)).safety.estop, 'an observer\'s Esc stops nothing');
+  await obs.click('#btn-observer-estop');
+  await until(obs, () => { const s = window.coopTeleop.state; return s.safety.estop && s.safety.estop_by?.role === 'observer' && s.safety.estop_by.session === window.coopTeleop.conn.session; }, null, 'the observer stop to latch the e-stop, by this observer');
+  await until(obs, () => /E-STOP LATCHED by you/.test(document.querySelector('.alert-estop')?.textContent ?? ''), null, 'the observer banner "by you"');
+  await until(op, () => /by an observer \(session \d+\)/.test(document.querySelector('.alert-estop')?.textContent ?? ''), null, 'the operator banner to say an observer stopped');
+  await obs.evaluate(() => window.coopTeleop.conn.send({ type: 'reset' }));
+  await until(obs, () => window.coopTeleop.errors.filter((e) => e.code === 'read_only').length >= 2, null, 'the observer\'s reset to be refused with read_only');
+  await sleep(300);
+  check((await S(op)).safety.estop, 'the e-stop stays latched after the observer\'s reset');
+  await tap(op, 9); // Start
+  await until(op, () => !window.coopTeleop.state.safety.estop, null, 'the operator to reset it');
+  log('observer: Esc closed the help only; E-STOP button latched (estop_by observer); its reset refused; the operator reset it');
+
   step = 'observer claims the operator role';
   await obs.click('#btn-operate');
   await obs.fill('#claim-token', token);
@@ -509,6 +683,9 @@ try {
   await opCtx.close();
   await obsCtx.close();
   await tunedChecks();
+  await layoutChecks();
+  await coldLoad();
+  await staleVeil();
 
   step = 'no console errors';
   await sleep(200);

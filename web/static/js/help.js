@@ -1,4 +1,6 @@
-// help.js — the help overlay (Back on the gamepad, H or ? on the keyboard, the Help button):
+// help.js — the help overlay (Back on the gamepad, H or ? on the keyboard, the Help button;
+// closed the same ways, with Close or a click outside — for the operator never with Esc, the
+// e-stop key):
 // the gamepad layout as currently mapped, the keyboard and on-screen layouts, and a short
 // reminder of the mode groups and the safety rules. Generated from layout.js, the settings and
 // the server's rules (rules.js: the groups' traits, the watchdog).
@@ -30,6 +32,9 @@ export class Help {
   constructor(root, settings) {
     this.root = root;
     this.settings = settings;
+    /** 'operator' | 'observer' | null, and whether an observer may stop: what Esc does. */
+    this.role = null;
+    this.observerStop = false;
     root.addEventListener('click', (e) => { if (e.target === root) this.hide(); });
   }
 
@@ -45,8 +50,13 @@ export class Help {
       ...KEYBOARD.extra,
     ];
     const close = el('button', { type: 'button', class: 'btn help-close', id: 'help-close', on: { click: () => this.hide() } }, 'Close');
+    const observer = this.role === 'observer';
+    const esc = observer
+      ? `Esc closes this window. ${this.observerStop ? 'You watch; the red E-STOP button at the top latches the e-stop for everyone (only the operator can reset it).' : 'You watch: nothing you press moves or stops anything.'}`
+      : 'Esc is the E-STOP, always — with this window open too (any e-stop closes every window, so its banner shows). Close this window with H, ?, Back, Close or a click outside: Esc never just closes a window.';
     this.root.replaceChildren(el('div', { class: 'help-card', role: 'dialog', 'aria-label': 'Help' },
       el('div', { class: 'help-head' }, el('h2', { text: 'Controls' }), close),
+      el('p', { class: 'help-esc', id: 'help-esc', text: esc }),
       el('p', { class: 'help-lead' },
         'Nothing moves unless the deadman is held (LB · Space · HOLD TO ENABLE). After connecting, after an e-stop reset and after a change of operator, release it once and press it again. ',
         `Commands older than ${hasHello() ? `${rule('control.watchdog_s')} s` : "the server's watchdog time"} count as zero. The e-stop latches until Reset. Leaving the window (blur, hidden tab) or unplugging the gamepad pauses input: release the deadman and press it again.`),

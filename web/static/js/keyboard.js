@@ -1,7 +1,8 @@
 // keyboard.js — the keyboard as an input source (layout in layout.js): held keys give the six
 // axes (−1, 0, +1 each) and the hold actions (Space = deadman), key presses fire actions.
-// Keys typed into form fields are ignored, except Esc (e-stop works from anywhere). All keys
-// count as released when the window loses focus (no keyup arrives then).
+// Keys typed into form fields are ignored, except Esc: for the operator the e-stop, from
+// anywhere and always (it also closes every window); for an observer it only closes windows.
+// All keys count as released when the window loses focus (no keyup arrives then).
 
 import { AXES, KEYBOARD } from './layout.js';
 

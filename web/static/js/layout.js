@@ -89,6 +89,7 @@ export const KEYBOARD = {
   extra: [
     ['1 … 6', 'select that mode group (its default target)'],
     ['V', '3D orbit view ↔ top-down view'],
+    ['Esc', 'operator: always the E-STOP (and it closes every window); observer: closes windows'],
   ],
 };
 

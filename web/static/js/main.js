@@ -16,8 +16,11 @@ import { SettingsPanel } from './settings-panel.js';
 import { KeyboardInput } from './keyboard.js';
 import { InputController } from './input.js';
 import { Deck } from './onscreen.js';
-import { el, setText, toast } from './ui.js';
+import { el, num, setText, toast } from './ui.js';
 import { rule, setHello } from './rules.js';
+import { strainLevel, strainText, verdict } from './verdict.js';
+import { Feedback } from './feedback.js';
+import { closeBases } from './proximity.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -54,6 +57,8 @@ let parts = new Map();
 let deck = null;
 let settingsPanel = null;
 let busyHint = false;
+let proximity = [];
+const veil = document.querySelector('.stale-veil');
 
 const view = new View($('view'), { onPick: (hit) => { if (hit) selection.pick(hit.unit, hit.part); } });
 const world = new World(view);
@@ -66,12 +71,19 @@ const help = new Help($('help'), settings);
 const keyboard = new KeyboardInput({ onAction: (a) => act(a) });
 const input = new InputController({ conn, settings, keyboard, onAction: (a) => act(a) });
 
+const feedback = new Feedback(settings);
+
 view.setMode(settings.view);
+// The camera the user moved is remembered per system; a resize re-frames one they did not move.
+view.onCameraMoved = () => { if (hello) settings.saveCamera(hello.system.name, view.cameraState()); };
+view.onResized = () => { if (!view.userMoved && world.fitted) world.fitAll(); };
 
 // --- actions (gamepad, keyboard, deck)
 function act(action) {
   if (action === 'help') { help.toggle(); return; }
   if (action === 'view') { setView(view.mode === 'top' ? 'orbit' : 'top'); return; }
+  if (action === 'estop') closeOverlays(); // so that the e-stop banner shows
+  // An observer's Esc only closes windows: its stop is the on-screen E-STOP button.
   if (uiRole !== 'operator') return;
   switch (action) {
     case 'cycle_group': case 'cycle_target': case 'estop': case 'reset':
@@ -89,6 +101,19 @@ function act(action) {
     default:
       if (action.startsWith('group:')) send({ type: 'select', group: Number(action.slice(6)), targets: [] });
   }
+}
+
+/** Closes help, settings and the claim form (an e-stop does, so its banner is seen). */
+function closeOverlays() {
+  help.hide();
+  settingsPanel?.hide();
+  $('claim').hidden = true;
+}
+
+/** An observer's stop (with `[server] observer_estop`): straight to the link, never gated. */
+function observerStop() {
+  closeOverlays();
+  if (!conn.send({ type: 'estop' })) toast('Not connected: the stop was not sent', 'error');
 }
 
 function setView(mode) {
@@ -109,17 +134,34 @@ function buildToolbar() {
     type: 'button', class: `btn btn-seg${settings.showLabels ? ' on' : ''}`, id: 'btn-labels',
     on: { click: () => { settings.set('showLabels', !settings.showLabels); labels.classList.toggle('on', settings.showLabels); redraw(); } },
   }, 'Labels');
+  const fit = () => {
+    if (hello) settings.forgetCamera(hello.system.name);
+    view.userMoved = false;
+    world.fitAll();
+  };
+  const follow = el('button', {
+    type: 'button', class: `btn btn-seg${settings.follow ? ' on' : ''}`, id: 'btn-follow', title: 'Keep the targeted units in the middle of the view',
+    on: { click: () => { settings.set('follow', !settings.follow); follow.classList.toggle('on', settings.follow); redraw(); } },
+  }, 'Follow');
   bar.replaceChildren(viewBtn('orbit', '3D'), viewBtn('top', 'Top'),
-    el('button', { type: 'button', class: 'btn btn-seg', id: 'btn-fit', on: { click: () => world.fitAll() } }, 'Fit'), reach, labels);
+    el('button', { type: 'button', class: 'btn btn-seg', id: 'btn-fit', title: 'Frame every robot', on: { click: fit } }, 'Fit'), follow, reach, labels);
 }
 buildToolbar();
 
 function redraw() {
-  if (state) world.update(state, { pending: selection.group === state.mode.group ? selection.pending : [], showReach: settings.showReach, showLabels: settings.showLabels });
+  if (!state) return;
+  proximity = closeBases(hello?.system, state, settings.clearance);
+  const centre = world.update(state, {
+    pending: selection.group === state.mode.group ? selection.pending : [],
+    showReach: settings.showReach, showLabels: settings.showLabels, close: proximity,
+  });
+  if (settings.follow && centre && world.fitted) view.centreOn(centre);
 }
 
 // --- header actions depend on the role
 function buildHeader() {
+  help.role = uiRole;
+  help.observerStop = Boolean(hello?.server?.observer_estop);
   const box = $('header-actions');
   const items = [el('button', { type: 'button', class: 'btn', id: 'btn-help', on: { click: () => help.toggle() } }, 'Help')];
   if (uiRole === 'operator') {
@@ -127,6 +169,12 @@ function buildHeader() {
     items.push(el('button', { type: 'button', class: 'btn', id: 'btn-release', 'data-control': 'release', title: 'Stop operating (become an observer)', on: { click: () => { conn.release(); sessionStorage.removeItem(TOKEN_KEY); } } }, 'Release'));
   } else if (uiRole === 'observer') {
     items.push(el('button', { type: 'button', class: 'btn btn-primary', id: 'btn-operate', title: 'Ask for the operator role with the token', on: { click: () => showClaim() } }, 'Operate…'));
+    if (hello?.server?.observer_estop) {
+      items.unshift(el('button', {
+        type: 'button', class: 'btn-estop btn-estop-observer', id: 'btn-observer-estop', title: 'Emergency stop: latches for everyone; only the operator can reset it',
+        on: { pointerdown: (e) => { e.preventDefault(); observerStop(); }, keydown: (e) => { if (e.key === 'Enter' || e.key === ' ') observerStop(); } },
+      }, 'E-STOP'));
+    }
   }
   box.replaceChildren(...items);
   const badge = $('role-badge');
@@ -169,6 +217,7 @@ function applyRole(role) {
   document.body.dataset.role = role;
   const op = role === 'operator';
   input.setEnabled(op);
+  feedback.setEnabled(op);
   view.pickEnabled = op;
   selection.clear();
   if (op) {
@@ -217,44 +266,70 @@ function setSystem(h) {
   }
   banner.setGroups(h.groups, uiRole === 'operator');
   units.setSystem(h.system, uiRole === 'operator');
+  world.savedCamera = settings.camera(h.system.name);
+  buildHeader();
 }
 
-// --- alerts: the safety state, impossible to miss. One strip, most severe first; when all is
-// well it says so (and, for the operator, whether motion is enabled).
+// --- alerts: the safety state, impossible to miss. One strip, most severe first, in the words
+// and colours of verdict.js (the deadman button and the stale veil use the same verdict); when
+// all is well it says so. With the link down it claims nothing the last state cannot vouch for.
+function currentVerdict() {
+  return verdict({ state, open: conn.status === 'open', age: (performance.now() - stateAt) / 1000, operator: uiRole === 'operator' });
+}
+
+/** "E-STOP LATCHED by an observer (session 7)…", from `safety.estop_by`. */
+function estopText(s, op) {
+  const by = s.safety.estop_by;
+  const who = !by ? '' : by.session !== null && by.session === conn.session ? ' by you'
+    : by.role === 'server_gamepad' ? ' by the server gamepad'
+      : ` by ${by.role === 'observer' ? 'an observer' : 'the operator'}${by.session !== null ? ` (session ${by.session})` : ''}`;
+  return `E-STOP LATCHED${who} — all motion stopped · ${op ? 'Start / Enter / Reset clears it' : 'only the operator can reset it'}`;
+}
+
 function alerts() {
   const out = [];
-  const open = conn.status === 'open';
   const op = uiRole === 'operator';
-  if (!open) {
-    const wait = Math.max(0, (conn.retryAt - performance.now()) / 1000);
-    out.push(['conn', conn.status === 'connecting' ? 'Connecting to the console…' : `CONNECTION LOST — reconnecting in ${wait.toFixed(1)} s (attempt ${conn.attempt}); the view shows the last state received`, 'retry']);
-  }
   const s = state;
-  if (s) {
-    const sf = s.safety;
-    if (sf.estop) out.push(['estop', op ? 'E-STOP LATCHED — all motion stopped · Start / Enter / Reset clears it' : 'E-STOP LATCHED — all motion stopped · the operator must reset it']);
-    for (const f of sf.freeze ?? []) out.push(['freeze', `FROZEN — ${f.message}`]);
-    if (open && performance.now() - stateAt > 1000) out.push(['warn', `No state from the server for ${((performance.now() - stateAt) / 1000).toFixed(1)} s`]);
-    if (op && input.paused && input.paused !== 'new operator session') out.push(['warn', `Input paused (${input.paused}) — release the deadman, then press it again`]);
-    else if (s.operator?.connected && sf.rearm && !sf.estop) out.push(['warn', op ? 'Release and press the deadman to enable (LB · Space · HOLD TO ENABLE)' : 'Waiting for the operator to release and press the deadman']);
-    if (sf.recentre && !sf.estop) out.push(['warn', op ? 'Mode changed — centre the sticks to move in the new mode' : 'Mode changed — waiting for the operator to centre the sticks']);
-    if (s.operator?.connected && sf.watchdog && !sf.rearm && !sf.estop && s.operator.source === 'browser' && s.operator.command_seq !== null) out.push(['warn', `WATCHDOG — operator commands are late (> ${rule('control.watchdog_s')} s) and count as zero`]);
-    if (!s.operator?.connected) out.push(['info', 'No operator connected — bases stopped, arms holding']);
-    if (s.operator?.source === 'server_gamepad') out.push(['info', 'Driven by the gamepad on the server machine']);
-    if (!op && busyHint) out.push(['info', 'Someone else operates: you are observing', 'takeover']);
-    if (out.length === 0) {
-      if (sf.active) out.push(['ok', `ENABLED — ${s.motion?.active ? 'moving' : 'motion allowed'}`, null, 'enabled']);
-      else out.push(['ok', op ? 'Ready — hold the deadman (LB · Space · HOLD TO ENABLE) to move' : 'Watching live — operator connected, deadman released']);
-    }
+  const v = currentVerdict();
+  if (conn.status !== 'open') {
+    const wait = Math.max(0, (conn.retryAt - performance.now()) / 1000);
+    if (conn.status === 'connecting' && !s) out.push(['conn', 'Connecting to the console…', null, 'disconnected']);
+    else out.push(['conn', `CONNECTION LOST — reconnecting in ${wait.toFixed(1)} s (attempt ${conn.attempt}); the view shows the last state received, not the robots now`, 'retry', 'disconnected']);
+    if (s?.safety.estop) out.push(['estop', 'E-STOP was latched when the link was lost']);
+    return out;
   }
+  if (!s) return out;
+  const sf = s.safety;
+  if (v.kind === 'stale') out.push(['warn', v.text, null, 'stale']);
+  if (sf.estop) out.push(['estop', estopText(s, op), null, 'estop']);
+  for (const f of sf.freeze ?? []) out.push(['freeze', `FROZEN — ${f.message}`, null, 'frozen']);
+  if (v.kind === 'limited') out.push(['warn', v.text, null, 'limited']);
+  const strain = strainLevel(s.object);
+  if (!sf.estop && !(sf.freeze ?? []).length && (strain === 'warn' || strain === 'freeze')) {
+    out.push(['warn', strainText(s.object), null, 'strain']);
+  }
+  for (const p of proximity) out.push(['warn', `TOO CLOSE — ${p.a} and ${p.b} are ${num(p.gap, 2)} m apart (clearance ${num(settings.clearance, 2)} m, Settings)`, null, 'proximity']);
+  if (op && input.paused && input.paused !== 'new operator session') out.push(['warn', `Input paused (${input.paused}) — release the deadman, then press it again`]);
+  else if (s.operator?.connected && sf.rearm && !sf.estop) out.push(['warn', op ? 'Release and press the deadman to enable (LB · Space · HOLD TO ENABLE)' : 'Waiting for the operator to release and press the deadman']);
+  if (sf.recentre && !sf.estop) out.push(['warn', op ? 'Mode changed — centre the sticks to move in the new mode' : 'Mode changed — waiting for the operator to centre the sticks']);
+  if (s.operator?.connected && sf.watchdog && !sf.rearm && !sf.estop && s.operator.source === 'browser' && s.operator.command_seq !== null) out.push(['warn', `WATCHDOG — operator commands are late (> ${rule('control.watchdog_s')} s) and count as zero`]);
+  if (!s.operator?.connected && v.kind !== 'idle') out.push(['info', 'No operator connected — bases stopped, arms holding']);
+  if (s.operator?.source === 'server_gamepad') out.push(['info', 'Driven by the gamepad on the server machine']);
+  if (!op && busyHint) out.push(['info', 'Someone else operates: you are observing', 'takeover']);
+  if (out.length === 0) out.push([v.level === 'ok' ? 'ok' : v.level === 'idle' ? 'idle' : v.level, v.text, null, v.kind]);
   return out;
 }
 
 function showAlerts() {
   const list = alerts();
+  const v = currentVerdict();
   const key = list.map((a) => a.join(':')).join('|');
-  document.body.classList.toggle('estop', Boolean(state?.safety.estop));
+  document.body.classList.toggle('estop', Boolean(state?.safety.estop) && conn.status === 'open');
   document.body.classList.toggle('disconnected', conn.status !== 'open');
+  document.body.classList.toggle('stale', v.kind === 'stale' || v.kind === 'disconnected');
+  document.body.dataset.verdict = v.kind;
+  const age = (performance.now() - stateAt) / 1000;
+  setText(veil, state ? `NO LIVE DATA — last state ${num(age, 1)} s ago` : 'NO LIVE DATA');
   if (key === showAlerts.key) return;
   showAlerts.key = key;
   $('alerts').replaceChildren(...list.map(([kind, text, extra, sub]) => el('div', { class: `alert alert-${kind}`, role: kind === 'estop' ? 'alert' : 'status', dataset: { kind: sub ?? kind } },
@@ -263,17 +338,28 @@ function showAlerts() {
     extra === 'takeover' ? el('button', { type: 'button', class: 'btn btn-small', on: { click: () => showClaim(true) } }, 'Take over…') : null)));
 }
 
+/** The deadman button's state, from the same verdict as the strip. */
 function deadmanState() {
-  const sf = state?.safety;
+  const v = currentVerdict();
+  if (v.kind === 'disconnected') return { name: 'offline' };
+  if (v.kind === 'stale') return { name: 'stale' };
+  const sf = state.safety;
   const l = input.last;
-  if (sf?.estop) return 'estop';
-  if (l.deadmanInput && input.paused) return 'paused';
-  if (l.deadmanInput && sf?.rearm) return 'rearm';
-  if (l.deadman && sf?.deadman) return 'enabled';
-  return 'idle';
+  if (sf.estop) return { name: 'estop' };
+  if (l.deadmanInput && input.paused) return { name: 'paused' };
+  if (l.deadmanInput && sf.rearm) return { name: 'rearm' };
+  if (!(l.deadman && sf.deadman)) return { name: 'idle' };
+  const scale = Number.isFinite(sf.step_scale) ? sf.step_scale : 1;
+  const step = scale < 0.999 ? `${Math.round(scale * 100)} % of the step applied` : 'a limit acts — see the strip';
+  if (v.kind === 'frozen') return { name: 'frozen', sub: 'motion frozen — see the strip' };
+  if (v.kind === 'limited') return { name: 'limited', sub: step };
+  if (v.kind === 'strain') return { name: 'strain', sub: 'grasp strained — ease off' };
+  return { name: v.kind === 'moving' ? 'moving' : 'enabled' };
 }
 
 function onState(s) {
+  if (s.safety.estop && !state?.safety.estop) closeOverlays(); // the banner must show
+  feedback.state(s);
   state = s;
   stateAt = performance.now();
   selection.follow(s.mode);
@@ -319,10 +405,16 @@ conn.addEventListener('error', (e) => {
   toast(`${code}: ${message}`, kind);
   showAlerts();
 });
-conn.addEventListener('status', () => { status.showConnection(conn, uiRole, view); showAlerts(); });
+let linkWas = null;
+conn.addEventListener('status', () => {
+  if (conn.status !== 'open' && linkWas === 'open') feedback.linkLost();
+  linkWas = conn.status;
+  status.showConnection(conn, uiRole, view);
+  showAlerts();
+});
 
 input.addEventListener('tick', () => {
-  deck?.showDeadman(deadmanState());
+  if (deck) deck.showDeadman(deadmanState());
 });
 input.addEventListener('paused', () => showAlerts());
 

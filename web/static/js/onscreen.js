@@ -189,14 +189,21 @@ export class Deck {
     for (const b of [this.zUp, this.zDown, this.rollNeg, this.rollPos, this.deadman]) b.release();
   }
 
-  /** Shows the deadman's state: 'idle' | 'enabled' | 'rearm' | 'paused' | 'estop'. */
-  showDeadman(stateName) {
+  /**
+   * Shows the deadman's state (main.js's deadmanState, from the same verdict as the strip):
+   * `{name, sub}`, name one of idle, enabled, moving, limited, strain, frozen, rearm, paused,
+   * estop, stale, offline; `sub` an optional second line.
+   */
+  showDeadman({ name, sub }) {
     const text = {
-      idle: 'HOLD TO ENABLE', enabled: 'ENABLED', rearm: 'RELEASE, THEN HOLD',
-      paused: 'RELEASE, THEN HOLD', estop: 'E-STOP LATCHED',
-    }[stateName] ?? 'HOLD TO ENABLE';
+      idle: 'HOLD TO ENABLE', enabled: 'ENABLED', moving: 'MOVING', limited: 'LIMITED', strain: 'STRAIN',
+      frozen: 'FROZEN', rearm: 'RELEASE, THEN HOLD', paused: 'RELEASE, THEN HOLD', estop: 'E-STOP LATCHED',
+      stale: 'NO DATA', offline: 'NO LINK',
+    }[name] ?? 'HOLD TO ENABLE';
+    const second = sub ?? (name === 'offline' ? 'connection lost — nothing is sent' : name === 'stale' ? 'no state from the server' : 'deadman · LB · Space');
     if (this.deadmanText.textContent !== text) this.deadmanText.textContent = text;
-    if (this.deadman.el.dataset.state !== stateName) this.deadman.el.dataset.state = stateName;
+    if (this.deadmanSub.textContent !== second) this.deadmanSub.textContent = second;
+    if (this.deadman.el.dataset.state !== name) this.deadman.el.dataset.state = name;
   }
 
   destroy() {

@@ -1,10 +1,12 @@
 // settings-panel.js — the operator's settings overlay: speed scale, stick deadzone, gamepad
 // remapping (press the control you want for each axis and action; saved in this browser),
 // the group-4 object axes (sent to the server), the input source (this browser or the gamepad
-// on the server machine) and label display. Built only for the operator.
+// on the server machine), label display, the clearance between bases, and the rumble and sound
+// cues. Built only for the operator.
 
 import { el, setText, toast } from './ui.js';
 import { ACTIONS, AXES, AXIS_LABELS, SPEED } from './layout.js';
+import { CLEARANCE } from './settings.js';
 import { activePad, bindingName, captureControl } from './gamepad.js';
 
 export class SettingsPanel {
@@ -96,6 +98,7 @@ export class SettingsPanel {
     const serverPad = Boolean(st?.operator?.server_gamepad);
     this.root.replaceChildren(el('div', { class: 'help-card settings-card', role: 'dialog', 'aria-label': 'Settings' },
       el('div', { class: 'help-head' }, el('h2', { text: 'Settings' }),
+        el('span', { class: 'help-note', text: 'Esc is the E-STOP: close with Close or a click outside' }),
         el('button', { type: 'button', class: 'btn', id: 'settings-close', on: { click: () => this.hide() } }, 'Close')),
       el('div', { class: 'help-grid' },
         el('section', {},
@@ -114,7 +117,15 @@ export class SettingsPanel {
               (v) => this.send({ type: 'options', rotation_axes: v }))),
           el('h3', { text: 'View' }),
           el('label', { class: 'set-row' }, el('span', { text: 'Labels on every unit' }),
-            el('input', { type: 'checkbox', checked: s.showLabels, on: { change: (e) => s.set('showLabels', e.target.checked) } }))),
+            el('input', { type: 'checkbox', checked: s.showLabels, on: { change: (e) => s.set('showLabels', e.target.checked) } })),
+          slider('set-clearance', 'Warn when bases are closer than', CLEARANCE.min * 100, CLEARANCE.max * 100, CLEARANCE.step * 100, Math.round(s.clearance * 100),
+            (v) => `${(v / 100).toFixed(2)} m`, (v) => s.set('clearance', v / 100)),
+          el('p', { class: 'help-note', text: 'Between the footprints (length × width from the config) of any two bases, from their streamed poses; 0 turns the warning off.' }),
+          el('h3', { text: 'Cues' }),
+          el('label', { class: 'set-row' }, el('span', { text: 'Gamepad rumble (limit, strain, freeze)' }),
+            el('input', { type: 'checkbox', id: 'set-haptics', checked: s.haptics, on: { change: (e) => s.set('haptics', e.target.checked) } })),
+          el('label', { class: 'set-row' }, el('span', { text: 'Sound (e-stop, freeze, lost link)' }),
+            el('input', { type: 'checkbox', id: 'set-sound', checked: s.sound, on: { change: (e) => s.set('sound', e.target.checked) } }))),
         el('section', { class: 'remap' },
           el('h3', { text: 'Gamepad mapping' }),
           this.promptEl,

@@ -1,5 +1,7 @@
-// settings.js — the operator's preferences, saved in localStorage: speed scale, stick deadzone,
-// the gamepad mapping (remapping), and view toggles. Emits `change` with the changed key.
+// settings.js — the preferences of this browser, saved in localStorage: speed scale, stick
+// deadzone, the gamepad mapping (remapping), view toggles (reach, labels, follow, the camera of
+// each system), the clearance under which two bases are "too close", and the haptic and sound
+// cues. Emits `change` with the changed key.
 
 import { DEFAULT_PAD, SPEED, DEFAULT_DEADZONE, AXES, ACTIONS } from './layout.js';
 
@@ -31,6 +33,17 @@ function sanePad(stored) {
 
 function clamp(v, lo, hi) { return Math.min(hi, Math.max(lo, v)); }
 
+/** The clearance between two bases' footprints under which the view warns, metres. */
+export const CLEARANCE = { min: 0, max: 2, step: 0.05, default: 0.3 };
+
+/** A saved camera: finite numbers where numbers belong, else null. */
+function saneCamera(c) {
+  const vec = (v) => Array.isArray(v) && v.length === 3 && v.every(Number.isFinite);
+  if (!c || typeof c !== 'object' || !vec(c.position) || !vec(c.target)) return null;
+  if (!vec(c.top) || !Number.isFinite(c.topZoom) || !Number.isFinite(c.topHalf)) return null;
+  return { position: c.position, target: c.target, top: c.top, topZoom: c.topZoom, topHalf: c.topHalf };
+}
+
 export class Settings extends EventTarget {
   constructor() {
     super();
@@ -40,6 +53,11 @@ export class Settings extends EventTarget {
     this.showReach = false;
     this.showLabels = true;
     this.view = 'orbit';
+    this.follow = false;
+    this.cameras = {};
+    this.clearance = CLEARANCE.default;
+    this.haptics = true;
+    this.sound = false;
     this.load();
   }
 
@@ -53,12 +71,23 @@ export class Settings extends EventTarget {
     if (typeof s.showReach === 'boolean') this.showReach = s.showReach;
     if (typeof s.showLabels === 'boolean') this.showLabels = s.showLabels;
     if (s.view === 'orbit' || s.view === 'top') this.view = s.view;
+    if (typeof s.follow === 'boolean') this.follow = s.follow;
+    if (Number.isFinite(s.clearance)) this.clearance = clamp(s.clearance, CLEARANCE.min, CLEARANCE.max);
+    if (typeof s.haptics === 'boolean') this.haptics = s.haptics;
+    if (typeof s.sound === 'boolean') this.sound = s.sound;
+    if (s.cameras && typeof s.cameras === 'object') {
+      for (const [k, c] of Object.entries(s.cameras).slice(0, 20)) {
+        const ok = saneCamera(c);
+        if (ok) this.cameras[k] = ok;
+      }
+    }
   }
 
   save() {
     const s = {
       speed: this.speed, deadzone: this.deadzone, pad: this.pad,
-      showReach: this.showReach, showLabels: this.showLabels, view: this.view,
+      showReach: this.showReach, showLabels: this.showLabels, view: this.view, follow: this.follow,
+      clearance: this.clearance, haptics: this.haptics, sound: this.sound, cameras: this.cameras,
     };
     try { localStorage.setItem(KEY, JSON.stringify(s)); } catch { /* private mode: not kept */ }
   }
@@ -66,10 +95,29 @@ export class Settings extends EventTarget {
   set(key, value) {
     if (key === 'speed') value = clamp(Math.round(value * 10) / 10, SPEED.min, SPEED.max);
     if (key === 'deadzone') value = clamp(value, 0, 0.5);
+    if (key === 'clearance') value = clamp(value, CLEARANCE.min, CLEARANCE.max);
     if (this[key] === value) return;
     this[key] = value;
     this.save();
     this.dispatchEvent(new CustomEvent('change', { detail: { key, value } }));
+  }
+
+  /** The camera saved for system `key` (null: none). */
+  camera(key) { return this.cameras[key] ?? null; }
+
+  /** Saves the camera of system `key` (without a `change` event: it moves all the time). */
+  saveCamera(key, camera) {
+    const ok = saneCamera(camera);
+    if (!ok) return;
+    this.cameras = { ...this.cameras, [key]: ok };
+    this.save();
+  }
+
+  /** Forgets the camera of system `key`. */
+  forgetCamera(key) {
+    const { [key]: _gone, ...rest } = this.cameras;
+    this.cameras = rest;
+    this.save();
   }
 
   /** Steps the speed scale by ±10 %. */

@@ -6,9 +6,7 @@
 
 import { el, setText, num, limitMargin } from './ui.js';
 import { rule } from './rules.js';
-
-/** A length in millimetres with at most three significant digits ("6 mm", "0.001 mm"). */
-const mm = (m) => `${Number((m * 1000).toPrecision(3))} mm`;
+import { distinctLimits, limitHint, limitName, mm, strainLevel } from './verdict.js';
 
 class Row {
   constructor(label, id) {
@@ -110,14 +108,16 @@ export class StatusPanel {
     r.step.set(`${Math.round(scale * 100)} %`, scale < 0.999 ? 'warn' : 'ok');
   }
 
-  /** The limits acting: part, kind and margin in its unit. */
-  showLimits(limits) {
+  /** The limits acting (one per part and kind): part, kind, margin in its unit, what frees it. */
+  showLimits(raw) {
+    const limits = distinctLimits(raw);
     const lkey = limits.map((l) => `${l.part}:${l.kind}:${limitMargin(l)}`).join('|');
     if (this.lkey === lkey) return;
     this.lkey = lkey;
     this.limits.replaceChildren(...(limits.length
-      ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'danger' } },
-        el('b', { text: l.part }), ` ${l.kind.replace(/_/g, ' ')} · margin ${limitMargin(l)}`))
+      ? limits.map((l) => el('div', { class: 'st-item', dataset: { level: 'warn' } },
+        el('b', { text: l.part }), ` ${limitName(l.kind)} · ${limitMargin(l)}`,
+        el('div', { class: 'st-hint', text: limitHint(l.kind) })))
       : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'none' })]));
   }
 
@@ -161,7 +161,7 @@ export class StatusPanel {
     }
     r.object.set(`${o.held ? 'held' : 'preview'} · ⌀ ${num(o.diameter, 3)} m · ${o.grasp.length} arms`, o.held ? 'ok' : 'muted');
     const strain = o.grasp_strain;
-    const level = !o.held ? 'muted' : strain > freezeAt ? 'danger' : strain > warnAt ? 'warn' : 'ok';
+    const level = { none: 'muted', ok: 'ok', warn: 'warn', freeze: 'danger' }[strainLevel(o)];
     r.strain.set(`${num(strain * 1000, 2)} mm (${o.strain_source})`, level);
   }
 

@@ -68,15 +68,20 @@ export function num(v, digits = 2) {
 
 /**
  * A limit's margin (`state.safety.limits[]`) in the unit the state gives it: "m", "m/s" and
- * "rad/s" as numbers, "fraction" (of the limit) as a percentage ("−12 %").
+ * "rad/s" as numbers with a word for the sign ("0.012 m over", "0.004 m/s to spare"), "fraction" (of the limit) as
+ * a percentage ("−12 % of the limit") — or, past twice the limit, as how many times the limit
+ * was asked ("asked 36× the limit": the margin is 1 − asked/limit).
  */
 export function limitMargin(l) {
-  if (l.unit === 'fraction') return `${num(l.margin * 100, 0)} % of the limit`;
+  if (l.unit === 'fraction') {
+    if (Number.isFinite(l.margin) && l.margin < -1) return `asked ${num(1 - l.margin, 0)}× the limit`;
+    return `${num(l.margin * 100, 0)} % of the limit`;
+  }
   if (typeof l.unit !== 'string') {
     warnOnce(`limit unit ${l.kind}`, `a ${l.kind} limit came without its unit: its margin is shown bare`);
     return `${num(l.margin, 3)} (unit unknown)`;
   }
-  return `${num(l.margin, 3)} ${l.unit}`;
+  return `${num(Math.abs(l.margin), 3)} ${l.unit} ${l.margin < 0 ? 'over' : 'to spare'}`;
 }
 
 /** Large integers (mode counts) with thin-space grouping; huge ones in exponent form. */

@@ -110,7 +110,9 @@ export class PendingBar {
 
   update(mode) {
     const t = mode ? traitsOf(mode.group) : null;
-    const show = Boolean(t && takesSet(t));
+    // A group with a single possible set and no leader to choose has nothing to pick: the bar
+    // would only hide the view.
+    const show = Boolean(t && takesSet(t)) && (mode.group_count > 1 || t.leader);
     this.root.hidden = !show;
     if (!show) return;
     const what = t.targets;

@@ -111,7 +111,11 @@ export class View {
     this.topControls.mouseButtons = { LEFT: THREE.MOUSE.PAN, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.PAN };
     this.topControls.touches = { ONE: THREE.TOUCH.PAN, TWO: THREE.TOUCH.DOLLY_PAN };
     this.topControls.enabled = false;
-    for (const c of [this.orbit, this.topControls]) c.addEventListener('change', () => this.requestRender());
+    for (const c of [this.orbit, this.topControls]) {
+      c.addEventListener('change', () => this.requestRender());
+      // A camera the user moved is theirs: it is remembered, and no longer re-fitted on resize.
+      c.addEventListener('end', () => { this.userMoved = true; this.onCameraMoved?.(); });
+    }
     this.mode = 'orbit';
     this.camera = this.persp;
   }
@@ -128,6 +132,10 @@ export class View {
       this.persp.updateProjectionMatrix();
       this.fitTopFrustum();
       this.requestRender();
+      if (w !== this.size?.w || h !== this.size?.h) {
+        this.size = { w, h };
+        this.onResized?.();
+      }
     };
     new ResizeObserver(this.resize).observe(container);
     this.resize();
@@ -184,10 +192,13 @@ export class View {
 
   requestRender() { this.dirty = true; }
 
-  /** Adds an HTML label; `anchor()` returns its world position (or null to hide it). */
-  addLabel(node, anchor) {
+  /**
+   * Adds an HTML label; `anchor()` returns its world position (or null to hide it) and
+   * `priority()` its rank when labels crowd (higher first; 2 and up are never hidden).
+   */
+  addLabel(node, anchor, priority = () => 0) {
     this.labelLayer.append(node);
-    const entry = { node, anchor, shown: null };
+    const entry = { node, anchor, priority, shown: null, sizes: new Map() };
     this.labels.push(entry);
     return entry;
   }
@@ -197,20 +208,65 @@ export class View {
     this.labels = [];
   }
 
+  /** A label's size in px as it is drawn now (cached per text and class). */
+  labelSize(l) {
+    const key = `${l.node.className}|${l.node.textContent}`;
+    let size = l.sizes.get(key);
+    if (!size) {
+      size = { w: l.node.offsetWidth, h: l.node.offsetHeight };
+      if (l.sizes.size > 16) l.sizes.clear();
+      l.sizes.set(key, size);
+    }
+    return size;
+  }
+
+  /**
+   * Places the labels without overlap: each just below its anchor (a unit's is at its foot),
+   * else above, right or left of it; one that fits nowhere is collapsed to its name, and if
+   * it still does not fit it is hidden — unless it ranks 2 or more (targeted, in trouble),
+   * which is drawn anyway. Higher ranks are placed first.
+   */
   placeLabels() {
     const w = this.canvas.clientWidth;
     const h = this.canvas.clientHeight;
     const v = new THREE.Vector3();
+    const todo = [];
     for (const l of this.labels) {
       const p = l.node.hidden ? null : l.anchor();
-      let show = false;
+      let at = null;
       if (p) {
         v.copy(p).project(this.camera);
-        show = v.z > -1 && v.z < 1 && Math.abs(v.x) < 1.05 && Math.abs(v.y) < 1.05;
-        if (show) l.node.style.transform = `translate(${((v.x + 1) / 2) * w}px, ${((1 - v.y) / 2) * h}px) translate(-50%, -100%)`;
+        if (v.z > -1 && v.z < 1 && Math.abs(v.x) < 1.05 && Math.abs(v.y) < 1.05) at = { x: ((v.x + 1) / 2) * w, y: ((1 - v.y) / 2) * h };
       }
-      if (l.shown !== show) { l.node.style.visibility = show ? 'visible' : 'hidden'; l.shown = show; }
+      if (at) todo.push({ l, at, rank: l.priority() });
+      else this.showLabel(l, false);
     }
+    todo.sort((a, b) => b.rank - a.rank);
+    const placed = [];
+    const free = (r) => r.x >= 0 && r.y >= 0 && r.x + r.w <= w && r.y + r.h <= h
+      && placed.every((q) => r.x + r.w + 3 <= q.x || q.x + q.w + 3 <= r.x || r.y + r.h + 2 <= q.y || q.y + q.h + 2 <= r.y);
+    for (const { l, at, rank } of todo) {
+      let spot = null;
+      for (const collapsed of [false, true]) {
+        l.node.classList.toggle('collapsed', collapsed);
+        const { w: lw, h: lh } = this.labelSize(l);
+        const options = [
+          { x: at.x - lw / 2, y: at.y + 6 }, { x: at.x - lw / 2, y: at.y - lh - 6 },
+          { x: at.x + 8, y: at.y - lh / 2 }, { x: at.x - lw - 8, y: at.y - lh / 2 },
+        ].map((o) => ({ ...o, w: lw, h: lh }));
+        spot = options.find(free) ?? null;
+        if (spot) break;
+        if (collapsed && rank >= 2) spot = options[0];
+      }
+      this.showLabel(l, Boolean(spot));
+      if (!spot) continue;
+      placed.push(spot);
+      l.node.style.transform = `translate(${Math.round(spot.x)}px, ${Math.round(spot.y)}px)`;
+    }
+  }
+
+  showLabel(l, show) {
+    if (l.shown !== show) { l.node.style.visibility = show ? 'visible' : 'hidden'; l.shown = show; }
   }
 
   render() {
@@ -241,24 +297,70 @@ export class View {
     this.top.updateProjectionMatrix();
   }
 
-  /** Frames a world box in both cameras. */
+  /**
+   * Frames a world box in both cameras: the orbit camera looks at its centre from the usual
+   * direction, far enough for the box's bounding sphere to fit the narrower field of view;
+   * the top view spans it with a margin.
+   */
   fit(box) {
     if (box.isEmpty()) return;
-    box = box.clone().expandByScalar(0.3);
+    box = box.clone().expandByScalar(0.15);
     const centre = box.getCenter(new THREE.Vector3());
     const size = box.getSize(new THREE.Vector3());
-    const radius = Math.max(1.0, 0.5 * Math.hypot(size.x, size.y));
-    centre.z = Math.min(centre.z, 0.5);
-    const dist = (radius / Math.sin(THREE.MathUtils.degToRad(this.persp.fov / 2))) * 0.68;
+    const radius = Math.max(0.6, 0.5 * size.length());
+    const vfov = THREE.MathUtils.degToRad(this.persp.fov);
+    const hfov = 2 * Math.atan(Math.tan(vfov / 2) * this.persp.aspect);
+    const dist = (radius / Math.sin(Math.min(vfov, hfov) / 2)) * 1.02;
     const dir = new THREE.Vector3(-0.62, -0.55, 0.56).normalize();
     this.persp.position.copy(centre).addScaledVector(dir, dist);
+    this.persp.far = Math.max(200, dist * 4);
+    this.persp.updateProjectionMatrix();
     this.orbit.target.copy(centre);
     this.orbit.update();
     this.top.position.set(centre.x, centre.y, 30);
     this.topControls.target.set(centre.x, centre.y, 0);
     this.top.zoom = 1;
-    this.topHalf = Math.max(size.x, size.y) / 2 + 0.3;
+    const aspect = Math.max(1e-3, this.persp.aspect);
+    // The top view has +x up the screen: its height spans x, its width y.
+    this.topHalf = Math.max(size.x / 2, (size.y / 2) / aspect) + 0.3;
     this.fitTopFrustum();
+    this.topControls.update();
+    this.requestRender();
+  }
+
+  /** Where both cameras are (to be saved), as plain numbers. */
+  cameraState() {
+    return {
+      position: this.persp.position.toArray(), target: this.orbit.target.toArray(),
+      top: this.top.position.toArray(), topZoom: this.top.zoom, topHalf: this.topHalf ?? 4,
+    };
+  }
+
+  /** Puts both cameras where `cameraState()` said. */
+  setCameraState(c) {
+    this.persp.position.fromArray(c.position);
+    this.orbit.target.fromArray(c.target);
+    this.orbit.update();
+    this.top.position.fromArray(c.top);
+    this.topControls.target.set(c.top[0], c.top[1], 0);
+    this.top.zoom = c.topZoom;
+    this.topHalf = c.topHalf;
+    this.top.updateProjectionMatrix();
+    this.fitTopFrustum();
+    this.topControls.update();
+    this.requestRender();
+  }
+
+  /** Moves both cameras (and what they look at) so that they centre on world point `p`. */
+  centreOn(p) {
+    const d = new THREE.Vector3(p.x - this.orbit.target.x, p.y - this.orbit.target.y, 0);
+    if (d.lengthSq() < 1e-8) return;
+    this.persp.position.add(d);
+    this.orbit.target.add(d);
+    this.orbit.update();
+    this.top.position.x = p.x;
+    this.top.position.y = p.y;
+    this.topControls.target.set(p.x, p.y, 0);
     this.topControls.update();
     this.requestRender();
   }

@@ -9,6 +9,7 @@ import * as THREE from 'three';
 import { axesTriad, linkMesh, setLink } from './view.js';
 import { el, limitMargin, num, setText, splitPart } from './ui.js';
 import { traitsOf } from './rules.js';
+import { limitName } from './verdict.js';
 
 export const COLOURS = {
   base: 0x344056, baseEdge: 0x7f8ea8, arm: 0x9aa7bf,
@@ -134,24 +135,38 @@ export class World {
     const [l, w, h] = cfg.base.size;
     const root = new THREE.Group();
     const bodyMat = new THREE.MeshStandardMaterial({ color: COLOURS.base, roughness: 0.7, metalness: 0.1, transparent: true, opacity: 0.95 });
-    const geo = new THREE.BoxGeometry(l, w, h);
+    // A legged base's body stands on its legs: the body is the upper part of its height.
+    const legged = cfg.base.kind === 'legged';
+    const bodyH = legged ? h * 0.45 : h;
+    const bodyZ = h - bodyH / 2;
+    const geo = new THREE.BoxGeometry(l, w, bodyH);
     const body = this.pickable(new THREE.Mesh(geo, bodyMat), cfg.id, 'base');
-    body.position.z = h / 2;
+    body.position.z = bodyZ;
     const edgeMat = new THREE.LineBasicMaterial({ color: COLOURS.baseEdge });
     const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geo), edgeMat);
-    edges.position.z = h / 2;
+    edges.position.z = bodyZ;
     const arrow = headingArrow(l, w, 0xe6ebf5);
     arrow.position.z = h + 0.003;
-    const bumper = new THREE.Mesh(new THREE.BoxGeometry(0.025, w * 0.9, h * 0.5), new THREE.MeshBasicMaterial({ color: 0xe6ebf5 }));
-    bumper.position.set(l / 2 + 0.012, 0, h * 0.55);
+    const bumper = new THREE.Mesh(new THREE.BoxGeometry(0.025, w * 0.9, bodyH * 0.5), new THREE.MeshBasicMaterial({ color: 0xe6ebf5 }));
+    bumper.position.set(l / 2 + 0.012, 0, bodyZ);
     root.add(body, edges, arrow, bumper);
-    if (cfg.base.kind === 'legged') {
-      // Four short legs under the body outline make a quadruped readable at a glance.
-      const legMat = new THREE.MeshStandardMaterial({ color: 0x59667f });
+    if (legged) {
+      // Four legs outside the body, hip → knee (bent back) → foot, from the body to the floor.
+      const legMat = new THREE.MeshStandardMaterial({ color: 0x9aa7bf, roughness: 0.5 });
+      const footMat = new THREE.MeshStandardMaterial({ color: 0x2b3447 });
+      const hipZ = h - bodyH * 0.8;
       for (const sx of [-1, 1]) for (const sy of [-1, 1]) {
-        const leg = linkMesh(0.02, legMat);
-        setLink(leg, new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, 0), new THREE.Vector3(sx * l * 0.38, sy * w * 0.42, h * 0.5));
-        root.add(leg);
+        const y = sy * (w / 2 + 0.03);
+        const hip = new THREE.Vector3(sx * l * 0.36, y, hipZ);
+        const knee = new THREE.Vector3(sx * l * 0.36 - 0.05, y, hipZ * 0.5);
+        const foot = new THREE.Vector3(sx * l * 0.36, y, 0.02);
+        const thigh = this.pickable(linkMesh(0.022, legMat), cfg.id, 'base');
+        const shin = this.pickable(linkMesh(0.016, legMat), cfg.id, 'base');
+        setLink(thigh, hip, knee);
+        setLink(shin, knee, foot);
+        const paw = new THREE.Mesh(new THREE.SphereGeometry(0.024, 10, 8), footMat);
+        paw.position.copy(foot);
+        root.add(thigh, shin, paw);
       }
     }
     const { ghostRoot, tether } = this.buildFormationGhost(geo, l, w, h);
@@ -216,7 +231,8 @@ export class World {
     u.label = el('div', { class: 'label3d', dataset: { unit: u.id } }, u.labelName, u.labelTags);
     u.anchor = new THREE.Vector3();
     u.anchorOk = false;
-    this.view.addLabel(u.label, () => (u.anchorOk ? u.anchor : null));
+    u.rank = 0;
+    this.view.addLabel(u.label, () => (u.anchorOk ? u.anchor : null), () => u.rank);
   }
   buildObject() {
     const g = new THREE.Group();
@@ -245,16 +261,18 @@ export class World {
     this.root.add(graspGroup);
     const label = el('div', { class: 'label3d label-object' });
     this.object = { g, ball, mat, wireMat, axes, axesFor: 0, graspGroup, graspPool, label, anchor: new THREE.Vector3(), shown: false };
-    this.view.addLabel(label, () => (this.object.shown ? this.object.anchor : null));
+    this.view.addLabel(label, () => (this.object.shown ? this.object.anchor : null), () => (this.object.held ? 1.5 : 0.5));
     g.visible = false;
   }
 
   /**
    * @param {object} s the `state` message
-   * @param {object} ui { pending: string[] (part ids), showReach, showLabels }
+   * @param {object} ui { pending: string[] (part ids), showReach, showLabels, close: pairs of
+   *   bases too close (proximity.js) }
+   * @returns {THREE.Vector3|null} the centre of the targeted parts (for follow mode)
    */
   update(s, ui) {
-    if (!this.system) return;
+    if (!this.system) return null;
     const mode = s.mode;
     const traits = traitsOf(mode.group);
     const limiting = new Map();
@@ -267,6 +285,7 @@ export class World {
       picked: ui.pending ?? [],
       robots: new Map(s.robots.map((r) => [r.id, r])),
       involvedArms: this.involvedArms(mode, traits, grasp),
+      close: new Set((ui.close ?? []).flatMap((c) => [c.a, c.b])),
       box: new THREE.Box3(),
     };
     for (const u of this.units.values()) {
@@ -278,9 +297,43 @@ export class World {
       this.showTags(u, tags, ui.showLabels);
     }
     this.updateObject(s.object, ctx.robots, ui.showLabels);
+    this.showProximity(ui.close ?? []);
     this.fitOnce(ctx.box);
     this.lastBox = ctx.box;
     this.view.requestRender();
+    return this.targetCentre(mode, ctx.robots);
+  }
+
+  /** A red line between the closest points of each pair of bases that are too close. */
+  showProximity(close) {
+    this.closeLines ??= [];
+    while (this.closeLines.length < close.length) {
+      const line = segment(new THREE.LineBasicMaterial({ color: COLOURS.limit }));
+      this.root.add(line);
+      this.closeLines.push(line);
+    }
+    this.closeLines.forEach((line, i) => {
+      const c = close[i];
+      line.visible = Boolean(c);
+      if (c) setSegment(line, new THREE.Vector3(c.p[0], c.p[1], 0.02), new THREE.Vector3(c.q[0], c.q[1], 0.02));
+    });
+  }
+
+  /** The mean position of the targeted parts: a base's pose, an arm's EE (else its mount). */
+  targetCentre(mode, robots) {
+    const pts = [];
+    for (const t of mode.targets) {
+      const { unit, part } = splitPart(t);
+      const r = robots.get(unit);
+      const u = this.units.get(unit);
+      if (part === 'base' && r?.base?.pose) pts.push(r.base.pose.p);
+      else if (part === 'arm' && r?.arm?.ee) pts.push(r.arm.ee.p);
+      else if (part === 'arm' && u?.arm) pts.push(new THREE.Vector3().setFromMatrixPosition(u.arm.mount).toArray());
+    }
+    if (!pts.length) return null;
+    const c = new THREE.Vector3();
+    for (const p of pts) c.add(new THREE.Vector3(...p));
+    return c.divideScalar(pts.length);
   }
 
   /** How the mode sees part `id`: targeted, picked (its place in the pending set, or −1), limited. */
@@ -312,7 +365,8 @@ export class World {
     for (const [sx, sy] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
       box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, h).applyMatrix4(baseMatrix));
     }
-    u.anchor.set(b.pose.p[0], b.pose.p[1], b.pose.p[2] + u.base.size[2] + 0.28);
+    // The label sits at the base's foot (drawn just below this point), not up at the gripper.
+    u.anchor.set(b.pose.p[0], b.pose.p[1], 0);
     u.anchorOk = true;
     return baseMatrix;
   }
@@ -342,7 +396,8 @@ export class World {
     if (pendingIdx >= 0) tags.push([traits.leader && pendingIdx === 0 ? 'PICK 1 · LEADS' : `PICK ${pendingIdx + 1}`, 'pending']);
     if (untracked) tags.push(['UNTRACKED', 'danger']);
     if (down) tags.push(['BASE LINK DOWN', 'danger']);
-    if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')}`, 'danger']);
+    if (limited) tags.push([`LIMIT ${limitName(limited.kind)}`, 'danger']);
+    if (ctx.close.has(partId)) tags.push(['TOO CLOSE', 'danger']);
     return tags;
   }
 
@@ -406,7 +461,7 @@ export class World {
     setLink(A.links[2], elbow, end);
     box.expandByPoint(mountPos);
     if (A.fixed || !u.anchorOk) {
-      u.anchor.copy(mountPos).add(new THREE.Vector3(0, 0, 0.35));
+      u.anchor.set(mountPos.x, mountPos.y, 0);
       u.anchorOk = true;
     }
   }
@@ -451,7 +506,7 @@ export class World {
     else if (grasping) tags.push(['GRASP', 'grasp']);
     if (pendingIdx >= 0) tags.push([`PICK ${pendingIdx + 1}`, 'pending']);
     if (down) tags.push(['ARM LINK DOWN', 'danger']);
-    if (limited) tags.push([`LIMIT ${limited.kind.replace('_', ' ')} ${limitMargin(limited)}`, 'danger']);
+    if (limited) tags.push([`LIMIT ${limitName(limited.kind)} ${limitMargin(limited)}`, 'danger']);
     return tags;
   }
 
@@ -465,14 +520,22 @@ export class World {
     for (const m of A.shell.userData.materials) m.color.setHex(c);
   }
 
-  /** Fits the camera and sizes the floor to the first non-empty bounds. */
+  /**
+   * On the first non-empty bounds: sizes the floor, and frames every robot — or puts the
+   * camera where `savedCamera` (this system's remembered camera) says.
+   */
   fitOnce(box) {
     if (this.fitted || box.isEmpty()) return;
     this.fitted = true;
     this.bounds = box.clone();
     const extent = Math.max(Math.abs(box.min.x), Math.abs(box.max.x), Math.abs(box.min.y), Math.abs(box.max.y));
     this.view.setFloor(Math.max(8, 2 * Math.ceil(extent + 2)));
-    this.view.fit(box);
+    if (this.savedCamera) {
+      this.view.setCameraState(this.savedCamera);
+      this.view.userMoved = true;
+    } else {
+      this.view.fit(box);
+    }
   }
   /**
    * Arms whose reach matters in this mode (reach shells "on request"): the targeted part's arm
@@ -523,6 +586,7 @@ export class World {
     u.label.classList.toggle('is-danger', tags.some((t) => t[1] === 'danger'));
     // With labels off, targeted and troubled units keep theirs: the mode must stay unmistakable.
     u.label.hidden = !showLabels && tags.length === 0;
+    u.rank = tags.some((t) => t[1] === 'target' || t[1] === 'danger' || t[1] === 'pending') ? 2 : 0;
   }
 
   updateObject(o, robots, showLabels) {
@@ -560,6 +624,7 @@ export class World {
     const strain = Number.isFinite(o.grasp_strain) ? ` · strain ${num(o.grasp_strain * 1000, 1)} mm` : '';
     setText(O.label, o.held ? `object ⌀ ${num(o.diameter, 3)} m${strain}` : `object preview ⌀ ${num(o.diameter, 3)} m (not held)`);
     O.label.classList.toggle('is-preview', !o.held);
+    O.held = o.held;
     O.label.hidden = !showLabels && !o.held;
   }
 
