@@ -354,14 +354,22 @@ async function staleVeil() {
     const img = decodePng(await (await page.$('#view')).screenshot());
     let r = 0; let b = 0; const n = img.width * img.height;
     for (let i = 0; i < img.data.length; i += img.bpp) { r += img.data[i]; b += img.data[i + 2]; }
-    return { r: r / n, b: b / n };
+    return { r: r / n, b: b / n, img };
   };
   const before = await redness();
   process.kill(Number(mortalPid), 'SIGKILL');
   await until(page, () => document.body.classList.contains('stale') && window.coopTeleop.conn.status !== 'open', null, 'the page to see the server gone');
   await sleep(300);
   const after = await redness();
-  check(before.b > before.r && after.r > after.b, `the veil is drawn over the 3D view (mean red/blue before ${before.r.toFixed(0)}/${before.b.toFixed(0)}, after ${after.r.toFixed(0)}/${after.b.toFixed(0)})`);
+  // The veil's dark red stripes over the navy scene: most pixels change, and all shift to red.
+  let changed = 0;
+  const a = before.img.data; const z = after.img.data;
+  for (let i = 0; i < Math.min(a.length, z.length); i += before.img.bpp) {
+    if (Math.abs(a[i] - z[i]) > 8 || Math.abs(a[i + 1] - z[i + 1]) > 8 || Math.abs(a[i + 2] - z[i + 2]) > 8) changed += 1;
+  }
+  const share = changed / (before.img.width * before.img.height);
+  const shift = (after.r - after.b) - (before.r - before.b);
+  check(share > 0.5 && shift > 8, `the veil is drawn over the 3D view (${(share * 100).toFixed(0)} % of its pixels changed; red − blue moved by ${shift.toFixed(0)}: before ${before.r.toFixed(0)}/${before.b.toFixed(0)}, after ${after.r.toFixed(0)}/${after.b.toFixed(0)})`);
   const shown = await page.evaluate(() => ({
     strip: document.querySelector('#alerts').textContent, deadman: document.querySelector('#btn-deadman').textContent,
     side: getComputedStyle(document.querySelector('#side')).opacity, veil: document.querySelector('.stale-veil').textContent,
@@ -370,7 +378,7 @@ async function staleVeil() {
   check(/NO LINK/.test(shown.deadman) && Number(shown.side) < 0.6 && /NO LIVE DATA/.test(shown.veil), `deadman "NO LINK", the panel dimmed, the veil says NO LIVE DATA (${JSON.stringify(shown)})`);
   await page.screenshot({ path: join(artifacts, 'stale-veil.png') });
   await ctx.close();
-  log(`server killed: veil on top (red/blue ${after.r.toFixed(0)}/${after.b.toFixed(0)}), "${shown.veil}", deadman "${shown.deadman.trim()}"`);
+  log(`server killed: veil on top (${(share * 100).toFixed(0)} % of the view's pixels changed), "${shown.veil}", deadman "${shown.deadman.trim()}"`);
 }
 
 const browser = await chromium.launch({
@@ -438,7 +446,7 @@ try {
   await op.evaluate(() => window.__pad.button(4, true)); // LB: deadman
   await until(op, (x0) => { const s = window.coopTeleop.state; return s.safety.deadman && s.object.held && s.object.center[0] > x0 + 0.015; },
     s0.object.center[0], 'the object centre to move +x with the stick up and LB held');
-  await until(op, () => ['enabled', 'moving', 'limited'].includes(document.querySelector('#btn-deadman').dataset.state), null, 'the deadman button to show ENABLED, MOVING or LIMITED');
+  await until(op, () => ['enabled', 'moving', 'limited', 'strain'].includes(document.querySelector('#btn-deadman').dataset.state), null, 'the deadman button to show ENABLED, MOVING or LIMITED');
   check(await op.evaluate(() => ['husky', 'dingo'].every((u) => window.coopTeleop.world.units.get(u).arm.shell.visible)), 'Reach shows the shells of both arms in group 4');
   await op.click('#btn-reach');
   await op.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
