@@ -149,16 +149,18 @@ fn gzip(data: &[u8]) -> Option<Vec<u8>> {
     enc.finish().ok()
 }
 
-/// The gzip of an embedded file, made once and kept; `None` when it would not be smaller.
-fn gzipped(folder: Folder, path: &str, data: &[u8]) -> Option<Arc<Vec<u8>>> {
-    type Cache = std::sync::Mutex<HashMap<(Folder, String), Arc<OnceLock<Option<Arc<Vec<u8>>>>>>>;
+/// The gzip of an embedded file, made once and kept (per content: a debug build reads the
+/// files from disk, and an edited file is compressed anew); `None` when it would not be smaller.
+fn gzipped(folder: Folder, path: &str, sha256: [u8; 32], data: &[u8]) -> Option<Arc<Vec<u8>>> {
+    type Key = (Folder, String, [u8; 32]);
+    type Cache = std::sync::Mutex<HashMap<Key, Arc<OnceLock<Option<Arc<Vec<u8>>>>>>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let slot = {
         let mut map = CACHE
             .get_or_init(Default::default)
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        Arc::clone(map.entry((folder, path.to_string())).or_default())
+        Arc::clone(map.entry((folder, path.to_string(), sha256)).or_default())
     };
     // Compressed outside the map's lock: other files are served meanwhile.
     slot.get_or_init(|| gzip(data).filter(|z| z.len() < data.len()).map(Arc::new))
@@ -208,10 +210,11 @@ async fn serve(folder: Folder, path: String, cache: &'static str, request: Heade
         return (StatusCode::NOT_FOUND, "no such file\n").into_response();
     };
     let mime = file.metadata.mimetype().to_string();
-    let etag = hex(&file.metadata.sha256_hash());
+    let sha256 = file.metadata.sha256_hash();
+    let etag = hex(&sha256);
     let gz = if compressible(&mime) {
         let data = file.data.clone();
-        tokio::task::spawn_blocking(move || gzipped(folder, &path, &data))
+        tokio::task::spawn_blocking(move || gzipped(folder, &path, sha256, &data))
             .await
             .ok()
             .flatten()

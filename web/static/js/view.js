@@ -310,7 +310,8 @@ export class View {
     const radius = Math.max(0.6, 0.5 * size.length());
     const vfov = THREE.MathUtils.degToRad(this.persp.fov);
     const hfov = 2 * Math.atan(Math.tan(vfov / 2) * this.persp.aspect);
-    const dist = (radius / Math.sin(Math.min(vfov, hfov) / 2)) * 1.02;
+    // A little more than the sphere needs: the legend and the labels below the feet need room.
+    const dist = (radius / Math.sin(Math.min(vfov, hfov) / 2)) * 1.08;
     const dir = new THREE.Vector3(-0.62, -0.55, 0.56).normalize();
     this.persp.position.copy(centre).addScaledVector(dir, dist);
     this.persp.far = Math.max(200, dist * 4);

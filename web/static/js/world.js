@@ -363,7 +363,7 @@ export class World {
     const baseMatrix = u.base.root.matrixWorld;
     const [l, w, h] = u.base.size;
     for (const [sx, sy] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
-      box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, h).applyMatrix4(baseMatrix));
+      for (const z of [0, h]) box.expandByPoint(new THREE.Vector3(sx * l / 2, sy * w / 2, z).applyMatrix4(baseMatrix));
     }
     // The label sits at the base's foot (drawn just below this point), not up at the gripper.
     u.anchor.set(b.pose.p[0], b.pose.p[1], 0);
@@ -460,6 +460,10 @@ export class World {
     setLink(A.links[1], shoulder, elbow);
     setLink(A.links[2], elbow, end);
     box.expandByPoint(mountPos);
+    box.expandByPoint(shoulder);
+    box.expandByPoint(elbow);
+    // The pedestal's foot, where a fixed arm's label sits.
+    box.expandByPoint(new THREE.Vector3(mountPos.x, mountPos.y, 0));
     if (A.fixed || !u.anchorOk) {
       u.anchor.set(mountPos.x, mountPos.y, 0);
       u.anchorOk = true;
