@@ -221,8 +221,8 @@ export class View {
   }
 
   /**
-   * Places the labels without overlap: each just below its anchor (a unit's is at its foot),
-   * else above, right or left of it; one that fits nowhere is collapsed to its name, and if
+   * Places the labels without overlap, with each other and with the view's toolbar, legend and
+   * pick bar: each just below its anchor (a unit's is at its foot), else above, right or left of it; one that fits nowhere is collapsed to its name, and if
    * it still does not fit it is hidden — unless it ranks 2 or more (targeted, in trouble),
    * which is drawn anyway. Higher ranks are placed first.
    */
@@ -242,7 +242,11 @@ export class View {
       else this.showLabel(l, false);
     }
     todo.sort((a, b) => b.rank - a.rank);
-    const placed = [];
+    // The overlays on the view (toolbar, legend, pick bar) are taken already.
+    const origin = this.canvas.getBoundingClientRect();
+    const placed = [...this.container.querySelectorAll('.view-tools, .legend, .pending-bar')]
+      .filter((n) => !n.hidden && n.offsetParent !== null)
+      .map((n) => { const r = n.getBoundingClientRect(); return { x: r.left - origin.left, y: r.top - origin.top, w: r.width, h: r.height }; });
     const free = (r) => r.x >= 0 && r.y >= 0 && r.x + r.w <= w && r.y + r.h <= h
       && placed.every((q) => r.x + r.w + 3 <= q.x || q.x + q.w + 3 <= r.x || r.y + r.h + 2 <= q.y || q.y + q.h + 2 <= r.y);
     for (const { l, at, rank } of todo) {
