@@ -22,7 +22,7 @@ use crate::geometry::Iso;
 use crate::modes::{Mode, describe};
 use crate::protocol::ServerMessage;
 use crate::protocol::event::{Event, EventKind, EventLevel};
-use crate::protocol::state::{FreezeCode, RecordState};
+use crate::protocol::state::{FreezeCode, RecordState, StopRole};
 use crate::system::{Part, System};
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -428,11 +428,20 @@ fn changes(system: &System, a: &Digest, b: &Digest, s: &Snapshot) -> Vec<Event> 
     }
     if a.estop != b.estop {
         if b.estop {
+            let by = match s.estop_by {
+                Some(by) => match (by.role, by.session) {
+                    (StopRole::Operator, Some(n)) => format!(" by the operator (session {n})"),
+                    (StopRole::Observer, Some(n)) => format!(" by an observer (session {n})"),
+                    (StopRole::ServerGamepad, _) => " by the server machine's gamepad".into(),
+                    _ => String::new(),
+                },
+                None => String::new(),
+            };
             push(
                 EventKind::Estop,
                 EventLevel::Error,
                 vec![],
-                "e-stop latched: every motion stopped".into(),
+                format!("e-stop latched{by}: every motion stopped"),
             );
         } else {
             push(
