@@ -89,9 +89,24 @@ pub struct Select {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Ping {
-    /// Anything; echoed in the `pong`.
+    /// The client's mark, echoed in the `pong`: a number (e.g. the send time) or a
+    /// string of at most [`MAX_PING_MARK`] bytes; absent, the pong's `t` is `null`.
     #[serde(default)]
-    pub t: serde_json::Value,
+    pub t: Option<PingMark>,
+}
+
+/// Longest string a `ping`'s `t` may be, bytes.
+pub const MAX_PING_MARK: usize = 64;
+
+/// What a `ping` carries to be echoed: a number or a short string, nothing nested (so that no
+/// part of it escapes the strict decoding, duplicate keys included).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum PingMark {
+    /// A number, e.g. the client's send time (kept as written: an integer stays one).
+    Number(serde_json::Number),
+    /// A short string.
+    Text(String),
 }
 
 /// `claim`: ask for the operator role.
@@ -229,6 +244,15 @@ impl ClientMessage {
                     None => Ok(()),
                 }
             }
+            ClientMessage::Ping(Ping {
+                t: Some(PingMark::Text(t)),
+            }) if t.len() > MAX_PING_MARK => Err(ProtocolError::new(
+                "bad_value",
+                format!(
+                    "a ping's `t` may be at most {MAX_PING_MARK} bytes of text; got {}",
+                    t.len()
+                ),
+            )),
             ClientMessage::Select(s) if s.targets.len() > MAX_SELECT_TARGETS => {
                 Err(ProtocolError::new(
                     "bad_targets",
@@ -314,7 +338,9 @@ mod tests {
         assert_eq!(
             decode(r#"{"type":"ping","t":12.5}"#),
             Ok(ClientMessage::Ping(Ping {
-                t: serde_json::json!(12.5)
+                t: Some(PingMark::Number(
+                    serde_json::Number::from_f64(12.5).expect("finite")
+                ))
             }))
         );
         assert!(matches!(
@@ -379,6 +405,19 @@ mod tests {
             "bad_message"
         );
         assert_eq!(code(r#"{"type":"estop","type":"reset"}"#), "bad_message");
+        // A ping's mark is a number or a short string: nothing nested escapes the checks.
+        assert_eq!(code(r#"{"type":"ping","t":{"a":1,"a":2}}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"ping","t":[1,2]}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"ping","t":1,"t":2}"#), "bad_message");
+        assert_eq!(
+            code(&format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(65))),
+            "bad_value"
+        );
+        assert!(
+            ClientMessage::decode(&format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(64)))
+                .is_ok()
+        );
+        assert!(ClientMessage::decode(r#"{"type":"ping"}"#).is_ok());
         let msg = ClientMessage::decode(
             r#"{"type":"command","seq":1,"axes":[0,0,0,0,-2,0],"deadman":true}"#,
         )

@@ -100,8 +100,8 @@ pub struct Role {
 /// `pong`: the answer to a `ping`.
 #[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 pub struct Pong {
-    /// The ping's `t`, echoed.
-    pub t: serde_json::Value,
+    /// The ping's `t`, echoed (`null` when it had none).
+    pub t: Option<client::PingMark>,
     /// Controller time when the ping was answered, seconds.
     pub server_time: f64,
 }
