@@ -1444,7 +1444,50 @@ fn odometry_localisation_drives_a_group_5_run_through_the_console() {
         // The formation held: the bases kept their 1 m spacing.
         let gap = common::dist(common::base_p(&moved, 0), common::base_p(&moved, 1));
         assert!((gap - 1.0).abs() < 0.05, "spacing {gap}");
+        // Re-anchoring: what localises each base is in hello; refused while driving.
+        for u in op.client.hello["system"]["units"]
+            .as_array()
+            .expect("units")
+        {
+            assert_eq!(u["base"]["localised_by"], "odometry", "{u}");
+        }
+        op.client.send(json!({"type": "anchor_odometry"})).await;
+        op.client.error("moving").await;
         op.set([0.0; 6], false);
+        let still = obs
+            .state_where(10.0, "the bases at rest", common::bases_still)
+            .await;
+        assert!(common::base_p(&still, 0)[0] > 0.15, "still where it drove");
+        // Brief pause so that no base is coasting any more, then anchor again.
+        tokio::time::sleep(std::time::Duration::from_millis(600)).await;
+        op.client.send(json!({"type": "anchor_odometry"})).await;
+        let event = op
+            .client
+            .frame_where(5.0, "the anchor event", |v| {
+                v["type"] == "event" && v["kind"] == "anchor"
+            })
+            .await;
+        assert_eq!(
+            event["parts"],
+            json!(["husky.base", "dingo.base"]),
+            "{event}"
+        );
+        let anchored = obs
+            .state_where(5.0, "the bases back at their start poses", |s| {
+                common::dist(common::base_p(s, 0), [0.0, 0.5, 0.0]) < 0.01
+                    && common::dist(common::base_p(s, 1), [0.0, -0.5, 0.0]) < 0.01
+            })
+            .await;
+        assert!(
+            anchored["localisation"]["up"] == true,
+            "{}",
+            anchored["localisation"]
+        );
+        // Nothing moved because of it.
+        for _ in 0..20 {
+            let s = obs.state().await;
+            assert!(common::bases_still(&s), "a base moved after re-anchoring");
+        }
         op.close().await;
     });
     // The drivers moved: their odometry is what localised them.

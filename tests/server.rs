@@ -335,6 +335,10 @@ async fn bad_input_gets_a_clear_error_and_changes_nothing() {
     let before = op.client.state().await;
     let cases: Vec<(Message, &str)> = vec![
         (Message::Text("{not json".into()), "bad_message"),
+        (
+            Message::Text(r#"{"type":"anchor_odometry"}"#.into()),
+            "no_odometry",
+        ),
         (Message::Text("[]".into()), "bad_message"),
         (Message::Text(r#"{"type":"warp"}"#.into()), "unknown_type"),
         (

@@ -91,6 +91,13 @@ pub trait PoseSource: Send {
     fn poses(&mut self, now: f64, out: &mut [Option<Stamped>]);
     /// Connection state now.
     fn link(&self, now: f64) -> Link;
+    /// Re-anchors every base localised by relative odometry at its configured start pose, so
+    /// that its pose from the next call of [`PoseSource::poses`] on is that start pose moved by
+    /// the odometry from now. Returns those bases' indices (none for an absolute source, the
+    /// default).
+    fn anchor_odometry(&mut self) -> Vec<usize> {
+        Vec::new()
+    }
 }
 
 /// The ground truth of the held object that a simulated back end knows.

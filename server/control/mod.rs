@@ -93,6 +93,10 @@ pub enum Event {
     Estop,
     /// Clear the e-stop.
     Reset,
+    /// Re-anchor the bases localised by odometry at their configured start poses (the
+    /// operator has driven them back onto their marks). Refused while anything moves or the
+    /// deadman is held; accepted, the formation and object are recaptured from the new poses.
+    AnchorOdometry,
     /// Choose the axes of group-4 object motion.
     Frames {
         /// Translation axes, if changed.
@@ -108,6 +112,11 @@ pub enum EventError {
     /// The mode selection is invalid.
     #[error(transparent)]
     Mode(#[from] ModeError),
+    /// Odometry can only be re-anchored with everything at rest.
+    #[error(
+        "re-anchoring odometry needs everything at rest: release the deadman and let the bases stop"
+    )]
+    AnchorWhileMoving,
 }
 
 impl EventError {
@@ -119,6 +128,7 @@ impl EventError {
             EventError::Mode(ModeError::UnknownPart(_)) => "unknown_part",
             EventError::Mode(ModeError::BadTargets { .. }) => "bad_targets",
             EventError::Mode(_) => "bad_mode",
+            EventError::AnchorWhileMoving => "moving",
         }
     }
 }
@@ -245,6 +255,9 @@ pub struct TickOutput {
     pub moving: bool,
     /// The mode changed while the sticks were deflected: centre them to move in the new mode.
     pub recentre: bool,
+    /// An [`Event::AnchorOdometry`] was accepted on this tick: the loop re-anchors the
+    /// odometry-localised bases before the next.
+    pub anchor_odometry: bool,
 }
 
 /// The control core's state. See the module documentation for the tick.
@@ -385,7 +398,16 @@ impl Controller {
         self.last_time = Some(input.time.max(self.last_time.unwrap_or(f64::NEG_INFINITY)));
         self.tick += 1;
 
-        let event_results = input.events.iter().map(|e| self.apply_event(e)).collect();
+        let mut anchor_odometry = false;
+        let event_results = input
+            .events
+            .iter()
+            .map(|e| {
+                let result = self.apply_event(e, input);
+                anchor_odometry |= *e == Event::AnchorOdometry && result.is_ok();
+                result
+            })
+            .collect();
         let mode = self.modes.mode();
         if mode != self.last_mode {
             // Bases still coasting from a cooperative mode are finished off by that mode: the
@@ -448,6 +470,7 @@ impl Controller {
             stop_margins: vec![None; n],
             moving: false,
             recentre: self.recentre,
+            anchor_odometry,
         };
         if safety.estop {
             // Nothing moves: bases stop, every arm target stays where it is in its mount frame.
@@ -549,8 +572,19 @@ impl Controller {
         }
     }
 
-    fn apply_event(&mut self, event: &Event) -> Result<(), EventError> {
+    fn apply_event(&mut self, event: &Event, input: &TickInput) -> Result<(), EventError> {
         match event {
+            Event::AnchorOdometry => {
+                let deadman = input.operator.command.is_some_and(|c| c.deadman);
+                if deadman || self.any_base_moving(input.time) {
+                    return Err(EventError::AnchorWhileMoving);
+                }
+                // The poses jump: nothing captured from the old ones may steer the bases.
+                self.previous = None;
+                self.formation = None;
+                self.carry = None;
+                self.recentre = true;
+            }
             Event::CycleGroup => {
                 self.modes.cycle_group();
             }

@@ -38,6 +38,9 @@ pub enum ClientMessage {
     Ping(Ping),
     /// Ask for the operator role on this connection.
     Claim(Claim),
+    /// Re-anchor the bases localised by odometry at their configured start poses (drive them
+    /// onto their marks first); refused while anything moves or the deadman is held.
+    AnchorOdometry {},
     /// Give up the operator role (become an observer).
     Release {},
     /// The axes of group-4 object motion.
@@ -176,6 +179,7 @@ impl ClientMessage {
             ClientMessage::Reset {} => "reset",
             ClientMessage::Ping(_) => "ping",
             ClientMessage::Claim(_) => "claim",
+            ClientMessage::AnchorOdometry {} => "anchor_odometry",
             ClientMessage::Release {} => "release",
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
@@ -212,6 +216,7 @@ impl ClientMessage {
                 rotation: o.rotation_axes,
             }),
             ClientMessage::Estop {} => Some(Event::Estop),
+            ClientMessage::AnchorOdometry {} => Some(Event::AnchorOdometry),
             ClientMessage::Command(_)
             | ClientMessage::Ping(_)
             | ClientMessage::Claim(_)

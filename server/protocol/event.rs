@@ -55,6 +55,8 @@ pub enum EventKind {
     Strain,
     /// A recording started or stopped.
     Recording,
+    /// Bases localised by odometry were re-anchored at their start poses.
+    Anchor,
 }
 
 /// How much an event matters.

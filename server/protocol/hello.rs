@@ -5,7 +5,7 @@
 
 use super::state::Pose;
 use super::{PROTOCOL_VERSION, RoleName};
-use crate::config::{FollowerLaw, Plan, SpeedConfig};
+use crate::config::{BackendPlan, FollowerLaw, LocalisationPlan, Plan, SpeedConfig};
 use crate::control::limits::LimitKind;
 use crate::modes::{self, Group, GroupCount, GroupTraits, ModeError, describe, iter_modes};
 use crate::system::{BaseKind, Mount, Part, Reach, System};
@@ -58,7 +58,7 @@ impl ConsoleInfo {
         let (n, m) = (system.n(), system.m());
         let c = &plan.control;
         ConsoleInfo {
-            system: SystemInfo::of(system),
+            system: SystemInfo::of(system, &plan.backends),
             modes: modes_json(system, true).ok(),
             groups: Group::ALL
                 .iter()
@@ -213,6 +213,44 @@ pub struct BaseInfo {
     pub size: [f64; 3],
     /// Largest forward, lateral (m/s) and yaw (rad/s) speeds.
     pub max_velocity: [f64; 3],
+    /// What localises it.
+    pub localised_by: LocalisedBy,
+}
+
+/// What localises a base.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LocalisedBy {
+    /// The simulator's motion-capture model.
+    Simulator,
+    /// OptiTrack Motive over NatNet.
+    Natnet,
+    /// A world-frame pose topic through rosbridge.
+    PoseTopic,
+    /// Its odometry through rosbridge, anchored at its start pose: relative, drifting;
+    /// `anchor_odometry` re-anchors it.
+    Odometry,
+}
+
+impl LocalisedBy {
+    /// What localises base `j` under `backends`.
+    fn of(backends: &BackendPlan, j: usize) -> LocalisedBy {
+        match &backends.localisation {
+            LocalisationPlan::Simulator => LocalisedBy::Simulator,
+            LocalisationPlan::NatNet(_) => LocalisedBy::Natnet,
+            LocalisationPlan::Ros(robots) => {
+                let odometry = robots
+                    .get(j)
+                    .and_then(|&r| backends.robots.get(r))
+                    .is_some_and(|r| r.odometry_anchor.is_some());
+                if odometry {
+                    LocalisedBy::Odometry
+                } else {
+                    LocalisedBy::PoseTopic
+                }
+            }
+        }
+    }
 }
 
 /// An arm.
@@ -243,8 +281,16 @@ pub enum MountInfo {
 }
 
 impl SystemInfo {
-    /// The description of `system`.
-    pub fn of(system: &System) -> SystemInfo {
+    /// True when some base is localised by odometry.
+    pub fn odometry(&self) -> bool {
+        self.units
+            .iter()
+            .filter_map(|u| u.base.as_ref())
+            .any(|b| b.localised_by == LocalisedBy::Odometry)
+    }
+
+    /// The description of `system`, localised as `backends` say.
+    pub fn of(system: &System, backends: &BackendPlan) -> SystemInfo {
         let units = system
             .units
             .iter()
@@ -258,6 +304,7 @@ impl SystemInfo {
                         kind: b.kind,
                         size: b.size,
                         max_velocity: b.max_velocity.to_array(),
+                        localised_by: LocalisedBy::of(backends, j),
                     }
                 }),
                 arm: u.arm.map(|i| {

@@ -219,6 +219,15 @@ impl PoseSource for RosPoses {
         }
     }
 
+    fn anchor_odometry(&mut self) -> Vec<usize> {
+        self.sources
+            .iter()
+            .enumerate()
+            .filter(|(_, source)| source.anchor_odometry())
+            .map(|(j, _)| j)
+            .collect()
+    }
+
     /// Up when every pose topic (or odometry) is fresh; otherwise the detail names each
     /// failing unit. Either way it says when odometry localises a base.
     fn link(&self, now: f64) -> Link {

@@ -8,7 +8,7 @@
 
 use super::desk::{Desk, Request};
 use super::journal::JournalSender;
-use super::snapshot::{LoopStats, MotionInfo, Snapshot};
+use super::snapshot::{Anchored, LoopStats, MotionInfo, Snapshot};
 use crate::backend::Clock;
 pub(crate) use crate::backend::{Backends, TickRecord};
 use crate::control::{Controller, Stamped};
@@ -159,6 +159,7 @@ fn ticks(
     let mut last_world_from_base: Vec<Option<Iso>> = vec![None; m];
     let mut stops_applied = 0u64;
     let mut estop_by = None;
+    let mut anchored = Arc::new(Anchored::default());
     tracing::info!(rate_hz, "control loop started");
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
@@ -205,6 +206,18 @@ fn ticks(
         if !out.safety.estop {
             estop_by = None;
         }
+        if out.anchor_odometry {
+            let bases = backends.poses.anchor_odometry();
+            let names: Vec<&str> = bases
+                .iter()
+                .filter_map(|&j| controller.system().bases.get(j).map(|b| b.id.as_str()))
+                .collect();
+            tracing::info!(bases = ?names, "odometry re-anchored at the start poses");
+            anchored = Arc::new(Anchored {
+                count: anchored.count + 1,
+                bases,
+            });
+        }
         let queued_results = &out.event_results[usize::from(stop_now)..];
         for (reply, result) in replies.into_iter().zip(queued_results.iter()) {
             let _ = reply.send(result.clone());
@@ -240,6 +253,7 @@ fn ticks(
             object_axes: controller.object_axes(),
             stops_applied,
             estop_by,
+            anchored: Arc::clone(&anchored),
             output: out,
         };
         let snapshot = Arc::new(snapshot);

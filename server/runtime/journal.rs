@@ -354,6 +354,7 @@ struct Digest {
     localisation_up: bool,
     operator: Option<u64>,
     strain: StrainLevel,
+    anchors: u64,
 }
 
 impl Digest {
@@ -385,6 +386,7 @@ impl Digest {
                 .as_ref()
                 .map(|o| o.strain_level)
                 .unwrap_or_default(),
+            anchors: s.anchored.count,
         }
     }
 }
@@ -416,6 +418,19 @@ fn changes(system: &System, a: &Digest, b: &Digest, s: &Snapshot) -> Vec<Event> 
                 info.targets.join(", ")
             ),
         );
+    }
+    if a.anchors != b.anchors {
+        let names: Vec<String> = s
+            .anchored
+            .bases
+            .iter()
+            .filter_map(|&j| system.bases.get(j).map(|b| b.id.clone()))
+            .collect();
+        let message = format!(
+            "odometry re-anchored: {} at the start pose(s) of the config",
+            names.join(", ")
+        );
+        push(EventKind::Anchor, EventLevel::Info, names, message);
     }
     if a.deadman != b.deadman {
         let what = if b.deadman { "pressed" } else { "released" };

@@ -305,6 +305,7 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
         object_axes: c.object_axes(),
         stops_applied: 0,
         estop_by: None,
+        anchored: Default::default(),
     }
 }
 

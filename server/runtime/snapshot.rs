@@ -16,6 +16,16 @@ use crate::protocol::state::{
 pub(crate) use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
 use crate::sets::ArmSet;
 use crate::system::System;
+use std::sync::Arc;
+
+/// Re-anchorings of odometry-localised bases so far.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct Anchored {
+    /// How many there were.
+    pub count: u64,
+    /// The bases the latest one re-anchored.
+    pub bases: Vec<usize>,
+}
 
 /// Everything one tick produced, for the stream.
 #[derive(Clone, Debug)]
@@ -49,6 +59,9 @@ pub(crate) struct Snapshot {
     pub stops_applied: u64,
     /// Who latched the e-stop, while it is latched.
     pub estop_by: Option<EstopBy>,
+    /// The latest re-anchoring of odometry (a count, so that a snapshot the journal misses
+    /// does not lose it).
+    pub anchored: Arc<Anchored>,
 }
 
 /// A freeze as the state (and the event log) tells it.

@@ -703,6 +703,13 @@ fn handle(
             app.journal.record(choice.on, None);
             return Ok(());
         }
+        ClientMessage::AnchorOdometry {} if !app.info.system.odometry() => {
+            return Err(ProtocolError::new(
+                "no_odometry",
+                "no base is localised by odometry (`localise_from = \"odometry\"`): there is \
+                 nothing to re-anchor",
+            ));
+        }
         _ => {}
     }
     let Some(event) = msg.request() else {

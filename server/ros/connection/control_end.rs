@@ -126,6 +126,26 @@ impl Connection {
         }
     }
 
+    /// Odometry localisation: takes the latest odometry message as the base standing at its
+    /// start pose again (as the first message was), from now on. False without odometry
+    /// localisation. With no message yet, the first one anchors as usual.
+    pub(crate) fn anchor_odometry(&self) -> bool {
+        let Some(anchor) = &self.spec.odometry_anchor else {
+            return false;
+        };
+        let mut state = lock(&self.state);
+        match state.odom_raw {
+            Some(odom_from_base) => {
+                state.odom_anchor = Some(anchor.world_from_start * odom_from_base.inverse());
+                if let Some(pose) = state.odom_pose.as_mut() {
+                    pose.pose = anchor.world_from_start * anchor.base_from_body;
+                }
+            }
+            None => state.odom_anchor = None,
+        }
+        true
+    }
+
     /// Asks the task to stop (zero Twist, unadvertise, close) without waiting.
     pub(crate) fn shutdown(&self) {
         self.shutdown_tx.send_replace(true);

@@ -184,6 +184,7 @@ impl Task {
                         .get_or_insert_with(|| anchor.world_from_start * m.pose.inverse());
                     state.odom_pose =
                         Some(stamped(world_from_odom * m.pose * anchor.base_from_body));
+                    state.odom_raw = Some(m.pose);
                 }
                 state.odom.update(parsed, now, |m| Odometry {
                     velocity: m.velocity,

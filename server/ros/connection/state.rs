@@ -156,6 +156,8 @@ pub(crate) struct State {
     pub odom_anchor: Option<Iso>,
     /// Odometry localisation: the latest anchored pose (`world_from_body`).
     pub odom_pose: Option<Stamped>,
+    /// Odometry localisation: the latest odometry pose as received (`odom_from_base`).
+    pub odom_raw: Option<Iso>,
 }
 
 impl Default for State {
@@ -170,6 +172,7 @@ impl Default for State {
             types_unverified: None,
             odom_anchor: None,
             odom_pose: None,
+            odom_raw: None,
         }
     }
 }

@@ -244,12 +244,18 @@ function applyRole(role) {
     banner.setGroups(hello.groups, op);
     units.setSystem(hello.system, op);
   }
+  status.setAnchor(hello?.system, op ? anchorOdometry : null);
   if (state) onState(state);
+}
+
+function anchorOdometry() {
+  send({ type: 'anchor_odometry' });
 }
 
 function setSystem(h) {
   hello = h;
   setHello(h);
+  status.setAnchor(h.system, uiRole === 'operator' ? anchorOdometry : null);
   input.start(rule('server.command_rate_hz'));
   setText($('system-name'), h.system.name);
   document.title = `coop-teleop · ${h.system.name}`;

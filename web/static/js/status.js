@@ -42,15 +42,32 @@ export class StatusPanel {
       row('deadman', 'Deadman'), row('estop', 'E-stop'), row('watchdog', 'Watchdog'),
       row('rearm', 'Re-arm'), row('step', 'Step applied'),
       el('div', { class: 'st-sub', text: 'Limits acting' }), this.limits, this.freeze);
+    this.anchor = el('button', {
+      class: 'st-anchor', id: 'btn-anchor-odometry', hidden: true, type: 'button',
+      text: 'Re-anchor odometry',
+      title: 'Take the bases localised by odometry as standing at their start poses again (drive them onto their marks first; refused while anything moves)',
+    });
+    this.anchor.addEventListener('click', () => this.onAnchor?.());
     const tracking = el('section', { class: 'st-section' },
       el('h3', { text: 'Tracking' }),
-      row('localisation', 'Localisation'), this.tracking);
+      row('localisation', 'Localisation'), this.anchor, this.tracking);
     const object = el('section', { class: 'st-section' },
       el('h3', { text: 'Object' }),
       row('object', 'State'), row('strain', 'Grasp strain'), row('guard', 'Strain guard'));
     // Safety and the object first; the unit list sits between (index.html), the rest below it.
     root.top.replaceChildren(safety, object);
     root.bottom.replaceChildren(tracking, link, this.inputSection);
+  }
+
+  /**
+   * The operator's "Re-anchor odometry" button, shown when some base of `system` is localised
+   * by odometry (hello: `localised_by`) and `onAnchor` is given.
+   * @param {object|null} system hello.system @param {(() => void)|null} onAnchor
+   */
+  setAnchor(system, onAnchor) {
+    const drifting = (system?.units ?? []).some((u) => u.base?.localised_by === 'odometry');
+    this.onAnchor = drifting ? onAnchor : null;
+    this.anchor.hidden = !this.onAnchor;
   }
 
   /** @param {import('./connection.js').Connection} conn @param {string|null} uiRole */
