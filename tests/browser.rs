@@ -1,10 +1,11 @@
 //! The web console in a real browser: starts the real `coop-teleop` binary on a free port and
 //! runs `node web/tests/browser.mjs <base-url> <token> <artifact-dir> <tuned-url> <tuned-json>
-//! <mortal-url> <mortal-pid>` (headless Chromium through playwright-core), which loads the
+//! <mortal-url> <mortal-pid> <record-dir>` (headless Chromium through playwright-core), which loads the
 //! operator and observer pages and checks them end to end, at desktop, tablet and phone sizes.
 //! A second console runs the paper's simulation with the rules the UI takes from `hello` changed
 //! from their defaults ([`TUNED`]): the page must follow them. A third one is there to be killed
-//! (browser.mjs sends it SIGKILL): the page must show it lost the server.
+//! (browser.mjs sends it SIGKILL): the page must show it lost the server. The first one records
+//! into a temporary `<record-dir>` when the page's record toggle asks (`[record] dir`).
 //! Needs Node.js 20+ with npm (the preflight runs `npm ci` in `web/` when playwright-core is
 //! missing or older than `web/package-lock.json`) and Chromium (`CHROMIUM` or
 //! `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
@@ -143,6 +144,19 @@ fn tuned_json() -> String {
     serde_json::Value::Object(fields).to_string()
 }
 
+/// `config/sim-paper.toml` (what `serve` runs by default) with `[record] dir` set to `dir`.
+fn write_recording_config(path: &Path, dir: &Path) {
+    let shipped = std::fs::read_to_string(root().join("config/sim-paper.toml"))
+        .expect("read config/sim-paper.toml");
+    assert!(
+        !shipped.lines().any(|l| l.trim() == "[record]"),
+        "config/sim-paper.toml has a [record] table now: set its dir instead of adding one"
+    );
+    let dir = dir.to_str().expect("a UTF-8 temp path");
+    std::fs::write(path, format!("{shipped}\n[record]\ndir = {dir:?}\n"))
+        .expect("write the recording config");
+}
+
 #[test]
 fn web_console_in_headless_chromium() {
     let root = root();
@@ -150,7 +164,12 @@ fn web_console_in_headless_chromium() {
     node_ok(&root);
     // The real binary on a free port (`serve --bind 127.0.0.1:0 --operator-token …`, address
     // read from its `listening on` line), killed on drop — also when this test fails.
-    let server = common::Server::start_with(&["serve"]);
+    let record_dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-recordings");
+    let _ = std::fs::remove_dir_all(&record_dir);
+    std::fs::create_dir_all(&record_dir).expect("create the recording directory");
+    let recording_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-recording.toml");
+    write_recording_config(&recording_config, &record_dir);
+    let server = common::Server::start(recording_config.to_str().expect("a UTF-8 temp path"));
     let base = server.url("");
     let tuned_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-tuned.toml");
     write_tuned_config(&tuned_config);
@@ -166,6 +185,7 @@ fn web_console_in_headless_chromium() {
         .arg(&artifacts)
         .args([tuned.url(""), tuned_json()])
         .args([mortal.url(""), mortal.pid().to_string()])
+        .arg(&record_dir)
         .current_dir(root.join("web"))
         .env("CHROMIUM", &chromium)
         .stdout(Stdio::piped())

@@ -1,13 +1,14 @@
 //! The web UI's static files, embedded in the binary at build time (release) so the one binary
-//! runs anywhere, including on an offline lab network: our own `web/static/`, and the three.js
-//! files the UI imports, vendored in `web/vendor/three/` (version, source and SHA-256 of each in
-//! its README.md and SHA256SUMS; `web/vendor/update-three.sh VERSION` replaces them), so building
-//! needs neither Node.js nor a network.
+//! runs anywhere, including on an offline lab network: our own `web/static/`, and the npm
+//! libraries the UI imports, vendored in `web/vendor/three/` (three.js) and `web/vendor/uplot/`
+//! (uPlot, the plot panel's charts) — version, source and SHA-256 of each file in the folder's
+//! README.md and SHA256SUMS; `web/vendor/update-three.sh VERSION` and `update-uplot.sh VERSION`
+//! replace them — so building needs neither Node.js nor a network.
 //!
 //! Served light: every text file gzip-compressed once (on its first request, then kept), with a
 //! strong `ETag` (its SHA-256) answered by `304 Not Modified`. `index.html` names every other
-//! file under a content-hashed prefix — `/s/HASH/…` for ours, `/vendor/three/HASH/…` for
-//! three.js, each HASH covering its whole folder — so those are cached for a year
+//! file under a content-hashed prefix — `/s/HASH/…` for ours, `/vendor/three/HASH/…` and
+//! `/vendor/uplot/HASH/…` for the libraries, each HASH covering its whole folder — so those are cached for a year
 //! (`immutable`) and a new build changes their URLs; relative imports between the modules keep
 //! to the same prefix. `index.html` itself, and the plain paths (`/js/main.js`), are
 //! revalidated on every load (`no-cache`).
@@ -33,6 +34,13 @@ struct Static;
 #[include = "LICENSE"]
 struct Three;
 
+#[derive(RustEmbed)]
+#[folder = "web/vendor/uplot/"]
+#[include = "dist/uPlot.esm.js"]
+#[include = "dist/uPlot.min.css"]
+#[include = "LICENSE"]
+struct Uplot;
+
 /// How long a file under a content-hashed path may be cached.
 const IMMUTABLE: &str = "public, max-age=31536000, immutable";
 /// Files under their plain paths, and `index.html`: ask every time (cheap with the ETag).
@@ -43,6 +51,7 @@ const REVALIDATE: &str = "no-cache";
 enum Folder {
     Static,
     Three,
+    Uplot,
 }
 
 impl Folder {
@@ -50,6 +59,7 @@ impl Folder {
         match self {
             Folder::Static => Static::get(path),
             Folder::Three => Three::get(path),
+            Folder::Uplot => Uplot::get(path),
         }
     }
 
@@ -57,17 +67,19 @@ impl Folder {
         match self {
             Folder::Static => Static::iter().collect(),
             Folder::Three => Three::iter().collect(),
+            Folder::Uplot => Uplot::iter().collect(),
         }
     }
 
     /// The first 12 hex digits of the SHA-256 over every file of the folder (path and hash).
     fn hash(self) -> &'static str {
-        static HASHES: OnceLock<(String, String)> = OnceLock::new();
-        let (ours, three) =
-            HASHES.get_or_init(|| (folder_hash(Folder::Static), folder_hash(Folder::Three)));
+        static HASHES: OnceLock<[String; 3]> = OnceLock::new();
+        let [ours, three, uplot] =
+            HASHES.get_or_init(|| [Folder::Static, Folder::Three, Folder::Uplot].map(folder_hash));
         match self {
             Folder::Static => ours,
             Folder::Three => three,
+            Folder::Uplot => uplot,
         }
     }
 }
@@ -103,13 +115,30 @@ fn index_html() -> &'static str {
         let html = String::from_utf8_lossy(&file.data);
         let ours = Folder::Static.hash();
         let three = Folder::Three.hash();
-        html.replace("\"/vendor/three/", &format!("\"/vendor/three/{three}/"))
-            .replace("src=\"/js/", &format!("src=\"/s/{ours}/js/"))
-            .replace(
-                "href=\"/style.css\"",
-                &format!("href=\"/s/{ours}/style.css\""),
-            )
+        let uplot = Folder::Uplot.hash();
+        let html = html
+            .replace("\"/vendor/three/", &format!("\"/vendor/three/{three}/"))
+            .replace("\"/vendor/uplot/", &format!("\"/vendor/uplot/{uplot}/"))
+            .replace("src=\"/js/", &format!("src=\"/s/{ours}/js/"));
+        ours_stylesheets(&html, ours)
     })
+}
+
+/// Every `href="/FILE"` of ours (not under `/vendor/`) as `href="/s/HASH/FILE"`.
+fn ours_stylesheets(html: &str, ours: &str) -> String {
+    const HREF: &str = "href=\"/";
+    let mut out = String::with_capacity(html.len() + 64);
+    let mut rest = html;
+    while let Some(at) = rest.find(HREF) {
+        let (head, tail) = rest.split_at(at + HREF.len());
+        out.push_str(head);
+        if !tail.starts_with("vendor/") && !tail.starts_with('"') {
+            out.push_str(&format!("s/{ours}/"));
+        }
+        rest = tail;
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Whether a file of this MIME type is worth compressing.
@@ -268,20 +297,25 @@ pub(super) async fn index(request: HeaderMap) -> Response {
     )
 }
 
-/// `GET /{path}`: our files (plain, or under `s/HASH/`), and three.js under `vendor/three/`
-/// (plain, or under `vendor/three/HASH/`). A hashed path with another build's hash is a 404:
-/// the page that asks is stale and reloads.
+/// `GET /{path}`: our files (plain, or under `s/HASH/`), three.js under `vendor/three/` and
+/// uPlot under `vendor/uplot/` (plain, or under `vendor/NAME/HASH/`). A hashed path with another
+/// build's hash is a 404: the page that asks is stale and reloads.
 pub(super) async fn file(Path(path): Path<String>, request: HeaderMap) -> Response {
     let hashed = |rest: &str, folder: Folder| {
         rest.split_once('/')
             .filter(|(h, _)| *h == folder.hash())
             .map(|(_, p)| p.to_string())
     };
-    if let Some(rest) = path.strip_prefix("vendor/three/") {
-        return match hashed(rest, Folder::Three) {
-            Some(p) => serve(Folder::Three, p, IMMUTABLE, request).await,
-            None => serve(Folder::Three, rest.to_string(), REVALIDATE, request).await,
-        };
+    for (prefix, folder) in [
+        ("vendor/three/", Folder::Three),
+        ("vendor/uplot/", Folder::Uplot),
+    ] {
+        if let Some(rest) = path.strip_prefix(prefix) {
+            return match hashed(rest, folder) {
+                Some(p) => serve(folder, p, IMMUTABLE, request).await,
+                None => serve(folder, rest.to_string(), REVALIDATE, request).await,
+            };
+        }
     }
     if let Some(rest) = path.strip_prefix("s/") {
         return match hashed(rest, Folder::Static) {
@@ -297,20 +331,23 @@ mod tests {
     use super::*;
     use std::collections::BTreeSet;
 
-    /// Every vendored three.js file, as the server embeds it, still has the SHA-256 recorded in
-    /// `web/vendor/three/SHA256SUMS`, and every file served under `/vendor/three/` is recorded:
-    /// an accidental edit, or a file changed without `update-three.sh`, fails CI.
-    #[test]
-    fn vendored_three_matches_its_checksums() {
-        let sums_path = concat!(env!("CARGO_MANIFEST_DIR"), "/web/vendor/three/SHA256SUMS");
-        let sums = std::fs::read_to_string(sums_path).expect("read web/vendor/three/SHA256SUMS");
+    /// Every file of a vendored library, as the server embeds it, still has the SHA-256
+    /// recorded in its `SHA256SUMS`, and every file it serves is recorded.
+    fn vendored_matches_its_checksums(folder: Folder, name: &str, script: &str) {
+        let sums_path = format!(
+            "{}/web/vendor/{name}/SHA256SUMS",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let sums = std::fs::read_to_string(&sums_path)
+            .unwrap_or_else(|e| panic!("read web/vendor/{name}/SHA256SUMS: {e}"));
         let mut recorded = BTreeSet::new();
         let mut wrong = Vec::new();
         for line in sums.lines().filter(|l| !l.trim().is_empty()) {
             let (want, path) = line
                 .split_once("  ")
                 .unwrap_or_else(|| panic!("not a `sha256sum` line in SHA256SUMS: {line:?}"));
-            let file = Three::get(path)
+            let file = folder
+                .get(path)
                 .unwrap_or_else(|| panic!("SHA256SUMS lists {path}, which is not embedded"));
             let got = hex(&file.metadata.sha256_hash());
             if got != want {
@@ -320,15 +357,28 @@ mod tests {
         }
         assert!(
             wrong.is_empty(),
-            "vendored three.js files differ from web/vendor/three/SHA256SUMS (re-vendor with \
-             `web/vendor/update-three.sh VERSION` instead of editing them):\n{}",
+            "vendored {name} files differ from web/vendor/{name}/SHA256SUMS (re-vendor with \
+             `web/vendor/{script} VERSION` instead of editing them):\n{}",
             wrong.join("\n")
         );
-        let embedded: BTreeSet<String> = Three::iter().map(|p| p.into_owned()).collect();
+        let embedded: BTreeSet<String> =
+            folder.files().into_iter().map(|p| p.into_owned()).collect();
         assert_eq!(
             embedded, recorded,
-            "the files embedded from web/vendor/three/ and those in its SHA256SUMS differ"
+            "the files embedded from web/vendor/{name}/ and those in its SHA256SUMS differ"
         );
+    }
+
+    /// three.js: an accidental edit, or a file changed without `update-three.sh`, fails CI.
+    #[test]
+    fn vendored_three_matches_its_checksums() {
+        vendored_matches_its_checksums(Folder::Three, "three", "update-three.sh");
+    }
+
+    /// uPlot: an accidental edit, or a file changed without `update-uplot.sh`, fails CI.
+    #[test]
+    fn vendored_uplot_matches_its_checksums() {
+        vendored_matches_its_checksums(Folder::Uplot, "uplot", "update-uplot.sh");
     }
 
     #[test]
@@ -346,7 +396,22 @@ mod tests {
             "{html}"
         );
         assert!(
+            html.contains(&format!("href=\"/s/{ours}/panel.css\"")),
+            "{html}"
+        );
+        assert!(
             html.contains(&format!("\"/vendor/three/{three}/build/three.module.js\"")),
+            "{html}"
+        );
+        let uplot = Folder::Uplot.hash();
+        assert!(
+            html.contains(&format!("\"/vendor/uplot/{uplot}/dist/uPlot.esm.js\"")),
+            "{html}"
+        );
+        assert!(
+            html.contains(&format!(
+                "href=\"/vendor/uplot/{uplot}/dist/uPlot.min.css\""
+            )),
             "{html}"
         );
         assert_eq!(

@@ -1,7 +1,7 @@
 //! The HTTP and WebSocket server: the web UI's static assets, the JSON API, and the state stream.
 //!
 //! Routes: `GET /` (the console), static assets (embedded in the binary: `web/static/` and the
-//! three.js files vendored in `web/vendor/three`), `GET /healthz`, `GET /api/state`, `GET /api/modes`,
+//! three.js and uPlot files vendored in `web/vendor/three` and `web/vendor/uplot`), `GET /healthz`, `GET /api/state`, `GET /api/modes`,
 //! `GET /api/schema` (the protocol's JSON Schema), `GET /ws` (see [`session`]). A broadcaster
 //! task turns the control loop's latest snapshot into one serialised `state` message at the
 //! broadcast rate and hands its shared bytes to every client through a `tokio::sync::broadcast`

@@ -1,12 +1,13 @@
 // browser.mjs — end-to-end checks of the web console in headless Chromium (playwright-core),
 // against running servers:
-//   node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid>
+//   node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid> <record-dir>
 // Run by `cargo test --test browser` (tests/browser.rs), which starts the real server binary
-// three times: on its default config; (<tuned-url>, same token) on one whose watchdog, command
+// three times: on its default config, recording into <record-dir> when asked; (<tuned-url>, same token) on one whose watchdog, command
 // rate and strain thresholds differ from the defaults (<tuned-json>: {watchdog_s,
 // command_rate_hz, warn_m, freeze_m}), where the page must follow its hello rather than the
 // defaults; and (<mortal-url>) one this script kills (SIGKILL to <mortal-pid>) to see the page
-// show that its server is gone. Layouts are checked at 1920×1080, 1280×720, 1024×768 (touch)
+// show that its server is gone. The plot and event panel and the record toggle are checked by
+// panel.mjs (also at every layout, open and closed). Layouts are checked at 1920×1080, 1280×720, 1024×768 (touch)
 // and 390×844 (touch), each kept as a screenshot.
 // The gamepad is emulated by an init script (headless Chromium has none); the on-screen stick is
 // dragged with the mouse and with two touch points; state is read from the page's own stream
@@ -16,10 +17,11 @@ import { chromium } from 'playwright-core';
 import { existsSync, mkdirSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
+import { panelChecks, panelLayout } from './panel.mjs';
 
-const [base, token, artifacts, tunedBase, tunedJson, mortalBase, mortalPid] = process.argv.slice(2);
-if (!base || !token || !artifacts || !tunedBase || !tunedJson || !mortalBase || !mortalPid) {
-  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid>');
+const [base, token, artifacts, tunedBase, tunedJson, mortalBase, mortalPid, recordDir] = process.argv.slice(2);
+if (!base || !token || !artifacts || !tunedBase || !tunedJson || !mortalBase || !mortalPid || !recordDir) {
+  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid> <record-dir>');
   process.exit(2);
 }
 const tuned = JSON.parse(tunedJson);
@@ -303,7 +305,8 @@ async function layoutChecks() {
     check(m.view.h >= L.view * ih, `the 3D view keeps at least ${L.view * 100} % of the height (${Math.round(m.view.h)} of ${ih} px)`);
     if (L.touch) check(m.small.length === 0, `touch targets of at least 44 px (smaller: ${JSON.stringify(m.small)})`);
     await page.screenshot({ path: join(artifacts, `layout-${L.width}x${L.height}.png`) });
-    log(`${L.width}×${L.height}: no overflow; deadman, sticks, e-stop on screen; view ${Math.round(m.view.h)} px (${Math.round((100 * m.view.h) / ih)} %)${L.touch ? '; touch targets ≥ 44 px' : ''}`);
+    await panelLayout(page, L, harness());
+    log(`${L.width}×${L.height}: no overflow; deadman, sticks, e-stop on screen; view ${Math.round(m.view.h)} px (${Math.round((100 * m.view.h) / ih)} %)${L.touch ? '; touch targets ≥ 44 px' : ''}; the same with the plot and event panel open`);
     await ctx.close();
   }
   step = 'observer at phone size';
@@ -315,8 +318,17 @@ async function layoutChecks() {
   const ob = await page.evaluate(() => { const r = document.querySelector('#btn-observer-estop').getBoundingClientRect(); return { r: [r.x, r.y, r.width, r.height], sw: document.documentElement.scrollWidth }; });
   check(ob.sw <= 390 && ob.r[0] >= 0 && ob.r[0] + ob.r[2] <= 390 && ob.r[3] >= 44, `the observer's stop button on screen, 44 px tall, no overflow (${JSON.stringify(ob)})`);
   await page.screenshot({ path: join(artifacts, 'layout-390x844-observer.png') });
+  await page.click('#dock-tab-plots');
+  await until(page, () => window.coopTeleop.dock.plots.u?.data[0].length > 0, null, 'the phone observer\'s plot to draw');
+  const obOpen = await page.evaluate(() => { const n = document.querySelector('#btn-observer-estop'); const r = n.getBoundingClientRect(); const at = document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2); return { clear: at === n || n.contains(at), sw: document.documentElement.scrollWidth }; });
+  check(obOpen.clear && obOpen.sw <= 390, `with the plot panel open the observer's stop button stays uncovered, no overflow (${JSON.stringify(obOpen)})`);
   await ctx.close();
   log('phone observer: stop button on screen');
+}
+
+/** What panel.mjs needs of this script. */
+function harness() {
+  return { browser, base, token, recordDir, artifacts, check, until, log, setStep: (s) => { step = s; }, sleep, operate, watchConsole };
 }
 
 /** A cold load (empty cache) of the console, every byte on the wire counted. */
@@ -691,6 +703,7 @@ try {
   await opCtx.close();
   await obsCtx.close();
   await tunedChecks();
+  await panelChecks(harness());
   await layoutChecks();
   await coldLoad();
   await staleVeil();

@@ -1,7 +1,7 @@
 // connection.js — the WebSocket link to the server: role negotiation (operator with the token,
 // or observer), claim/release, automatic reconnection with exponential backoff, ping/pong
 // round-trip measurement, and detection of a silent (stale) connection. Emits DOM events:
-// `status`, `hello`, `state`, `role`, `error`, `pong` (CustomEvent, payload in `detail`).
+// `status`, `hello`, `state`, `event`, `role`, `error`, `pong` (CustomEvent, payload in `detail`).
 
 const PING_EVERY_MS = 1000;
 const STALE_AFTER_MS = 3000;
@@ -147,6 +147,9 @@ export class Connection extends EventTarget {
         break;
       case 'state':
         this.emit('state', m);
+        break;
+      case 'event':
+        this.emit('event', m);
         break;
       case 'pong': {
         if (typeof m.t === 'number') {

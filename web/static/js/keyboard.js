@@ -21,7 +21,7 @@ const axisCodes = new Set(Object.values(KEYBOARD.axes).flatMap((b) => [...b.pos,
 export class KeyboardInput {
   /**
    * @param {object} o
-   * @param {(action:string)=>void} o.onAction press-edge actions (incl. 'group:N' and 'view')
+   * @param {(action:string)=>void} o.onAction press-edge actions (incl. 'group:N', 'view' and KEYBOARD.keys')
    */
   constructor({ onAction }) {
     this.onAction = onAction;
@@ -58,6 +58,9 @@ export class KeyboardInput {
       handled = true;
     } else if (code === 'KeyV') {
       if (!e.repeat) this.onAction('view');
+      handled = true;
+    } else if (KEYBOARD.keys[code]) {
+      if (!e.repeat) this.onAction(KEYBOARD.keys[code]);
       handled = true;
     }
     // Space would click the focused button and arrows would scroll: the layout owns these keys.

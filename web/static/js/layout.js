@@ -85,10 +85,15 @@ export const KEYBOARD = {
     speed_up: ['Equal', 'NumpadAdd'],
     speed_down: ['Minus', 'NumpadSubtract'],
   },
+  /** Keys outside the gamepad's action set that press an action (`keyboard.js`). */
+  keys: { KeyP: 'panel', KeyL: 'events', KeyM: 'record' },
   /** Keys outside the gamepad's action set. */
   extra: [
     ['1 … 6', 'select that mode group (its default target)'],
     ['V', '3D orbit view ↔ top-down view'],
+    ['P', 'open / close the plot and event panel'],
+    ['L', 'the event log (opens the panel on its Events tab)'],
+    ['M', 'operator: start / stop recording the session (MCAP)'],
     ['Esc', 'operator: always the E-STOP (and it closes every window); observer: closes windows'],
   ],
 };

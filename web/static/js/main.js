@@ -1,8 +1,9 @@
 // main.js — the console's entry point: reads the token from the URL, starts the link (the
 // WebSocket runs in a worker, link.worker.js) and wires it to the 3D view, the mode banner,
 // the status panel, the unit list and direct selection, the safety banners, and — only while
-// this page operates — the input devices, the on-screen deck and the settings. Observers get
-// the same live view with every control absent.
+// this page operates — the input devices, the on-screen deck and the settings; and the drawer
+// of plots and events with the recording's indicator (dock.js). Observers get the same live
+// view with every control absent.
 
 import { Link } from './link.js';
 import { Settings } from './settings.js';
@@ -21,6 +22,7 @@ import { rule, setHello } from './rules.js';
 import { strainLevel, strainText, verdict } from './verdict.js';
 import { Feedback } from './feedback.js';
 import { closeBases } from './proximity.js';
+import { Dock } from './dock.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -72,6 +74,7 @@ const keyboard = new KeyboardInput({ onAction: (a) => act(a) });
 const input = new InputController({ conn, settings, keyboard, onAction: (a) => act(a) });
 
 const feedback = new Feedback(settings);
+const dock = new Dock($('dock'), send);
 
 view.setMode(settings.view);
 // The camera the user moved is remembered per system; a resize re-frames one they did not move.
@@ -82,12 +85,17 @@ view.onResized = () => { if (!view.userMoved && world.fitted) world.fitAll(); };
 function act(action) {
   if (action === 'help') { help.toggle(); return; }
   if (action === 'view') { setView(view.mode === 'top' ? 'orbit' : 'top'); return; }
+  if (action === 'panel') { dock.toggle(); return; }
+  if (action === 'events') { dock.select('events'); return; }
   if (action === 'estop') closeOverlays(); // so that the e-stop banner shows
   // An observer's Esc only closes windows: its stop is the on-screen E-STOP button.
   if (uiRole !== 'operator') return;
   switch (action) {
     case 'cycle_group': case 'cycle_target': case 'estop': case 'reset':
       send({ type: action });
+      break;
+    case 'record':
+      dock.record.toggle();
       break;
     case 'toggle_axes': {
       const next = state?.options?.rotation_axes === 'world' ? 'local' : 'world';
@@ -219,6 +227,7 @@ function applyRole(role) {
   input.setEnabled(op);
   feedback.setEnabled(op);
   view.pickEnabled = op;
+  dock.record.setOperator(op);
   selection.clear();
   if (op) {
     deck = new Deck($('deck'), { onAction: act, settings });
@@ -267,6 +276,8 @@ function setSystem(h) {
   banner.setGroups(h.groups, uiRole === 'operator');
   units.setSystem(h.system, uiRole === 'operator');
   world.savedCamera = settings.camera(h.system.name);
+  dock.plots.setSystem(h.system);
+  dock.events.reset();
   buildHeader();
 }
 
@@ -368,6 +379,8 @@ function onState(s) {
   units.update(s, selection.group === s.mode.group ? selection.pending : []);
   pendingBar?.update(s.mode);
   settingsPanel?.setState(s);
+  dock.plots.push(s);
+  dock.record.update(s.record);
   input.browserSource = s.operator?.source !== 'server_gamepad';
   if (s.mode.group !== onState.group || s.mode.targets.join() !== onState.targets) {
     if (onState.group !== undefined) {
@@ -386,6 +399,7 @@ function onState(s) {
 // --- connection events
 conn.addEventListener('hello', (e) => setSystem(e.detail));
 conn.addEventListener('state', (e) => onState(e.detail));
+conn.addEventListener('event', (e) => { dock.events.add(e.detail); dock.record.event(e.detail); });
 conn.addEventListener('role', (e) => {
   const { role, reason, message } = e.detail;
   if (role === null) return; // disconnected: keep the role's UI until the reconnect says otherwise
@@ -401,6 +415,7 @@ conn.addEventListener('error', (e) => {
   const msg = $('claim-msg');
   if (msg && !$('claim').hidden && (code === 'unauthorized' || code === 'operator_busy')) setText(msg, message);
   if (code === 'unauthorized') sessionStorage.removeItem(TOKEN_KEY);
+  dock.record.error(e.detail);
   const kind = ['read_only', 'unauthorized', 'operator_busy', 'rate_limited', 'stale'].includes(code) ? 'warn' : 'error';
   toast(`${code}: ${message}`, kind);
   showAlerts();
@@ -437,7 +452,7 @@ window.addEventListener('gamepaddisconnected', (e) => toast(`Gamepad disconnecte
 
 // Handle for tests and for the curious (read-only use).
 window.coopTeleop = {
-  conn, settings, view, world, input, selection,
+  conn, settings, view, world, input, selection, dock,
   get state() { return state; },
   get hello() { return hello; },
   get role() { return uiRole; },
