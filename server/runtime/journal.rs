@@ -146,6 +146,7 @@ impl Journal {
             config_text,
             previous: None,
             recorder: None,
+            now: (0, 0.0),
         };
         let thread = std::thread::Builder::new()
             .name("journal".into())
@@ -202,6 +203,8 @@ struct Worker {
     config_text: String,
     previous: Option<Digest>,
     recorder: Option<Recorder>,
+    /// Tick and controller time of the latest snapshot, for events of the journal's own.
+    now: (u64, f64),
 }
 
 impl Worker {
@@ -216,7 +219,7 @@ impl Worker {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
         }
-        self.stop_recording(None);
+        self.stop_recording();
     }
 
     fn control(&mut self, c: Control) {
@@ -237,8 +240,8 @@ impl Worker {
                         self.shared.written.store(0, Ordering::Relaxed);
                         self.recorder = Some(r);
                         self.note(Event {
-                            tick: 0,
-                            time: 0.0,
+                            tick: self.now.0,
+                            time: self.now.1,
                             kind: EventKind::Recording,
                             level: EventLevel::Info,
                             parts: vec![],
@@ -248,8 +251,8 @@ impl Worker {
                     Err(e) => {
                         tracing::error!("cannot record into {}: {e}", dir.display());
                         self.note(Event {
-                            tick: 0,
-                            time: 0.0,
+                            tick: self.now.0,
+                            time: self.now.1,
                             kind: EventKind::Recording,
                             level: EventLevel::Error,
                             parts: vec![],
@@ -258,11 +261,11 @@ impl Worker {
                     }
                 }
             }
-            Control::Stop => self.stop_recording(None),
+            Control::Stop => self.stop_recording(),
         }
     }
 
-    fn stop_recording(&mut self, at: Option<(u64, f64)>) {
+    fn stop_recording(&mut self) {
         let Some(r) = self.recorder.take() else {
             return;
         };
@@ -281,7 +284,7 @@ impl Worker {
             *active = false;
             f.clone_from(&file);
         }
-        let (tick, time) = at.unwrap_or_default();
+        let (tick, time) = self.now;
         self.note(Event {
             tick,
             time,
@@ -312,6 +315,7 @@ impl Worker {
     }
 
     fn tick(&mut self, s: &Snapshot) {
+        self.now = (s.output.tick, s.output.time);
         let digest = Digest::of(&self.system, s);
         if let Some(previous) = self.previous.take() {
             for e in changes(&self.system, &previous, &digest, s) {
@@ -333,7 +337,7 @@ impl Worker {
                 }
                 Err(e) => {
                     tracing::error!("recording failed, stopping it: {e}");
-                    self.stop_recording(Some((s.output.tick, s.output.time)));
+                    self.stop_recording();
                 }
             }
         }
