@@ -35,6 +35,9 @@ pub struct Config {
     /// Recording sessions to MCAP.
     #[serde(default)]
     pub record: RecordConfig,
+    /// The live Foxglove WebSocket feed (off unless `bind` is set).
+    #[serde(default)]
+    pub foxglove: FoxgloveConfig,
     /// The units of the system, in the order that numbers them (arm and base indices follow it).
     #[serde(default, rename = "unit")]
     pub units: Vec<UnitConfig>,
@@ -305,6 +308,36 @@ impl Default for RecordConfig {
         RecordConfig {
             dir: "recordings".into(),
             on_start: false,
+        }
+    }
+}
+
+/// The live Foxglove WebSocket feed (`[foxglove]`): the recording's channels, read-only, on a
+/// port of its own.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveConfig {
+    /// Address to serve the feed on, e.g. "127.0.0.1:8765" (`serve --foxglove ADDR` sets or
+    /// overrides it). Default none: the feed is off.
+    pub bind: Option<String>,
+    /// How often `/coop/state` and `/tf` are sent, Hz (1 to 250, at most one per control
+    /// tick); `/scene` goes at most at 30 Hz, `/events` as they happen. Default 50.
+    pub rate_hz: f64,
+    /// Feed clients at most (1 to 64); one more is refused. Default 8.
+    pub max_clients: usize,
+    /// Web origins (`http[s]://host[:port]`) whose pages may connect, e.g.
+    /// "https://app.foxglove.dev" for the Foxglove app in a browser. A client that sends no
+    /// `Origin` (a program, not a page) always may. Default none.
+    pub allowed_origins: Vec<String>,
+}
+
+impl Default for FoxgloveConfig {
+    fn default() -> Self {
+        FoxgloveConfig {
+            bind: None,
+            rate_hz: 50.0,
+            max_clients: 8,
+            allowed_origins: Vec::new(),
         }
     }
 }

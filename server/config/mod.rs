@@ -24,8 +24,8 @@ pub(crate) mod validate;
 
 pub use error::{ConfigError, ConfigIssue, FieldPath, Issues, PathStep, parse, read};
 pub use file::{
-    Config, ControlConfig, FollowerConfig, FollowerLaw, GamepadConfig, LimitsConfig, RecordConfig,
-    ServerConfig, SimulatorConfig, SpeedConfig, StrainConfig,
+    Config, ControlConfig, FollowerConfig, FollowerLaw, FoxgloveConfig, GamepadConfig,
+    LimitsConfig, RecordConfig, ServerConfig, SimulatorConfig, SpeedConfig, StrainConfig,
 };
 pub use localisation::{
     FilterConfig, LocalisationConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport,

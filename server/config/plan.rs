@@ -7,7 +7,9 @@
 //! never read the file format; `check-config` and `serve` build the same plan with the same code.
 
 use super::Issues;
-use super::file::{Config, ControlConfig, GamepadConfig, RecordConfig, ServerConfig};
+use super::file::{
+    Config, ControlConfig, FoxgloveConfig, GamepadConfig, RecordConfig, ServerConfig,
+};
 use super::localisation::{
     FilterConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport, UpAxis,
 };
@@ -40,6 +42,8 @@ pub struct Plan {
     pub gamepad: GamepadConfig,
     /// Recording (`[record]`).
     pub record: RecordConfig,
+    /// The live Foxglove feed (`[foxglove]`).
+    pub foxglove: FoxgloveConfig,
     /// Which back ends to start, with their settings.
     pub backends: BackendPlan,
 }
@@ -392,6 +396,7 @@ pub(super) fn build(config: &Config, file: &Path) -> Plan {
         server: config.server.clone(),
         gamepad: config.gamepad.clone(),
         record: config.record.clone(),
+        foxglove: config.foxglove.clone(),
         backends: BackendPlan {
             simulator,
             robots,

@@ -91,6 +91,12 @@ fn every_numeric_setting_is_checked() {
         ("server", "allowed_hosts", "[\"robots.lab:8080\"]"),
         ("server", "allowed_origins", "[\"https://ops.lab/console\"]"),
         ("server", "allowed_origins", "[\"ops.lab\"]"),
+        ("foxglove", "bind", "\"localhost\""),
+        ("foxglove", "rate_hz", "0.5"),
+        ("foxglove", "rate_hz", "251"),
+        ("foxglove", "max_clients", "0"),
+        ("foxglove", "max_clients", "65"),
+        ("foxglove", "allowed_origins", "[\"app.foxglove.dev\"]"),
     ] {
         let text = format!("[{section}]\n{key} = {value}\n{TWO_FIXED}");
         let msg = refusal(&text);
@@ -128,6 +134,26 @@ cmd_vel_topic = "/cmd_vel"
 ee_target_topic = "/ee_target"
 ee_pose_topic = "/ee_pose"
 "#;
+
+#[test]
+fn the_foxglove_feed_is_off_by_default_and_its_section_parses() {
+    let plan = from_text(TWO_FIXED, Path::new("t.toml")).expect("valid");
+    assert_eq!(plan.foxglove.bind, None);
+    assert_eq!(
+        (plan.foxglove.rate_hz, plan.foxglove.max_clients),
+        (50.0, 8)
+    );
+    let on = format!(
+        "[foxglove]\nbind = \"127.0.0.1:8765\"\nallowed_origins = [\"https://app.foxglove.dev\"]\n{TWO_FIXED}"
+    );
+    let plan = from_text(&on, Path::new("t.toml")).expect("valid");
+    assert_eq!(plan.foxglove.bind.as_deref(), Some("127.0.0.1:8765"));
+    assert_eq!(plan.foxglove.allowed_origins, ["https://app.foxglove.dev"]);
+    let typo = refusal(&format!(
+        "[foxglove]\nbnid = \"127.0.0.1:8765\"\n{TWO_FIXED}"
+    ));
+    assert!(typo.contains("t.toml:2") && typo.contains("bnid"), "{typo}");
+}
 
 #[test]
 fn the_whole_is_checked_not_only_the_parts() {

@@ -20,6 +20,7 @@ pub(crate) fn validate(config: &Config, dir: &Path) -> Vec<ConfigIssue> {
     };
     control(config, &mut c);
     server(config, &mut c);
+    foxglove(config, &mut c);
     localisation(config, &mut c);
     c.numbers(&[(
         &["gamepad", "deadzone"],
@@ -420,18 +421,7 @@ fn server(config: &Config, c: &mut Checks) {
             );
         }
     }
-    for (i, o) in s.allowed_origins.iter().enumerate() {
-        let rest = o
-            .strip_prefix("http://")
-            .or_else(|| o.strip_prefix("https://"));
-        let ok = rest.is_some_and(|r| !r.is_empty() && !r.contains('/'));
-        if !ok {
-            c.issue(
-                &["server", "allowed_origins"],
-                format!("entry {i} `{o}` must be an origin: http:// or https://, a host, an optional :port, no path"),
-            );
-        }
-    }
+    origins(&s.allowed_origins, &["server", "allowed_origins"], c);
     c.check(
         &["server", "bind"],
         s.bind.parse::<std::net::SocketAddr>().is_ok(),
@@ -459,6 +449,46 @@ fn server(config: &Config, c: &mut Checks) {
             ),
         );
     }
+}
+
+/// Each entry must be an origin: `http[s]://host[:port]`, no path.
+fn origins(list: &[String], keys: &[&str], c: &mut Checks) {
+    for (i, o) in list.iter().enumerate() {
+        let rest = o
+            .strip_prefix("http://")
+            .or_else(|| o.strip_prefix("https://"));
+        let ok = rest.is_some_and(|r| !r.is_empty() && !r.contains('/'));
+        if !ok {
+            c.issue(
+                keys,
+                format!("entry {i} `{o}` must be an origin: http:// or https://, a host, an optional :port, no path"),
+            );
+        }
+    }
+}
+
+/// `[foxglove]`.
+fn foxglove(config: &Config, c: &mut Checks) {
+    let f = &config.foxglove;
+    if let Some(bind) = &f.bind {
+        c.check(
+            &["foxglove", "bind"],
+            bind.parse::<std::net::SocketAddr>().is_ok(),
+            "must be an address with a port, e.g. \"127.0.0.1:8765\"",
+        );
+    }
+    c.numbers(&[(
+        &["foxglove", "rate_hz"],
+        f.rate_hz,
+        Rule::Between(1.0, 250.0),
+        "Hz",
+    )]);
+    c.check(
+        &["foxglove", "max_clients"],
+        (1..=64).contains(&f.max_clients),
+        "must be 1 to 64 clients",
+    );
+    origins(&f.allowed_origins, &["foxglove", "allowed_origins"], c);
 }
 
 fn localisation(config: &Config, c: &mut Checks) {

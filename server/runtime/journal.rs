@@ -41,7 +41,7 @@ pub(crate) const KEPT_EVENTS: usize = 500;
 /// Uncompressed bytes per MCAP chunk.
 pub(crate) const CHUNK_BYTES: u64 = 256 * 1024;
 /// The scene is written at most this often, Hz.
-const SCENE_HZ: f64 = 30.0;
+pub(crate) const SCENE_HZ: f64 = 30.0;
 
 /// What the journal shares with the rest of the console.
 #[derive(Debug)]
@@ -320,13 +320,12 @@ impl Worker {
         }
         self.previous = Some(digest);
         if let Some(r) = self.recorder.as_mut() {
-            let state = ServerMessage::State(s.state(
+            let state = encode_state(
                 &self.system,
-                s.output.tick,
+                s,
                 self.desk.observers(),
                 self.shared.record_state(),
-            ))
-            .to_json();
+            );
             match r.tick(&self.system, s, &state) {
                 Ok(n) => {
                     self.shared.written.fetch_add(n, Ordering::Relaxed);
@@ -582,6 +581,91 @@ fn json_schema<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
 }
 
+/// How every channel's messages are encoded.
+pub(crate) const MESSAGE_ENCODING: &str = "json";
+/// How every channel's schema is written.
+pub(crate) const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// One channel of the recording (and of the live Foxglove feed, which has the same ones).
+#[derive(Clone, Debug)]
+pub(crate) struct ChannelSpec {
+    /// The topic.
+    pub(crate) topic: &'static str,
+    /// The schema's name (Foxglove's well-known names where one fits).
+    pub(crate) schema_name: &'static str,
+    /// The JSON Schema of the messages.
+    pub(crate) schema: Vec<u8>,
+}
+
+/// The channels, in this order: `/coop/state`, `/tf`, `/scene`, `/events`.
+pub(crate) fn channels() -> [ChannelSpec; 4] {
+    let spec = |topic, schema_name, schema| ChannelSpec {
+        topic,
+        schema_name,
+        schema,
+    };
+    [
+        spec(
+            "/coop/state",
+            "coop.State",
+            json_schema::<crate::protocol::state::State<'static>>(),
+        ),
+        spec(
+            "/tf",
+            "foxglove.FrameTransforms",
+            json_schema::<FrameTransforms>(),
+        ),
+        spec(
+            "/scene",
+            "foxglove.SceneUpdate",
+            json_schema::<SceneUpdate>(),
+        ),
+        spec("/events", "foxglove.Log", json_schema::<Log>()),
+    ]
+}
+
+/// A `/coop/state` message: the `state` message of the WebSocket protocol, with the tick as
+/// its sequence number.
+pub(crate) fn encode_state(
+    system: &System,
+    s: &Snapshot,
+    observers: usize,
+    record: RecordState,
+) -> String {
+    ServerMessage::State(s.state(system, s.output.tick, observers, record)).to_json()
+}
+
+/// A `/tf` message (`foxglove.FrameTransforms`).
+pub(crate) fn encode_tf(system: &System, s: &Snapshot) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&transforms(system, s))
+}
+
+/// A `/scene` message (`foxglove.SceneUpdate`).
+pub(crate) fn encode_scene(system: &System, s: &Snapshot) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&scene(system, s))
+}
+
+/// Whether a scene is due at `time` after the last one at `last` (at most [`SCENE_HZ`]).
+pub(crate) fn scene_due(last: Option<f64>, time: f64) -> bool {
+    last.is_none_or(|t| time - t >= 1.0 / SCENE_HZ - 1e-9)
+}
+
+/// An `/events` message (`foxglove.Log`).
+pub(crate) fn encode_event(e: &Event) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&Log {
+        timestamp: Time::of(e.time),
+        level: match e.level {
+            EventLevel::Info => 2,
+            EventLevel::Warning => 3,
+            EventLevel::Error => 4,
+        },
+        message: e.message.clone(),
+        name: "coop-teleop".into(),
+        file: format!("{:?}", e.kind),
+        line: 0,
+    })
+}
+
 impl Recorder {
     fn create(dir: &Path, config_text: &str) -> Result<Recorder, RecordError> {
         std::fs::create_dir_all(dir)?;
@@ -603,39 +687,12 @@ impl Recorder {
             .profile("")
             .library(concat!("coop-teleop ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))?;
-        fn channel(
-            w: &mut mcap::Writer<BufWriter<File>>,
-            schema: &str,
-            data: &[u8],
-            topic: &str,
-        ) -> mcap::McapResult<u16> {
-            let id = w.add_schema(schema, "jsonschema", data)?;
-            w.add_channel(id, topic, "json", &BTreeMap::new())
+        let mut ids = [0u16; 4];
+        for (id, c) in ids.iter_mut().zip(channels()) {
+            let schema = writer.add_schema(c.schema_name, SCHEMA_ENCODING, &c.schema)?;
+            *id = writer.add_channel(schema, c.topic, MESSAGE_ENCODING, &BTreeMap::new())?;
         }
-        let state = channel(
-            &mut writer,
-            "coop.State",
-            &json_schema::<crate::protocol::state::State<'static>>(),
-            "/coop/state",
-        )?;
-        let tf = channel(
-            &mut writer,
-            "foxglove.FrameTransforms",
-            &json_schema::<FrameTransforms>(),
-            "/tf",
-        )?;
-        let scene = channel(
-            &mut writer,
-            "foxglove.SceneUpdate",
-            &json_schema::<SceneUpdate>(),
-            "/scene",
-        )?;
-        let log = channel(
-            &mut writer,
-            "foxglove.Log",
-            &json_schema::<Log>(),
-            "/events",
-        )?;
+        let [state, tf, scene, log] = ids;
         writer.attach(&mcap::Attachment {
             log_time: 0,
             create_time: 0,
@@ -674,35 +731,18 @@ impl Recorder {
     fn tick(&mut self, system: &System, s: &Snapshot, state: &str) -> Result<u64, RecordError> {
         let time = s.output.time;
         self.write(self.state, time, state.as_bytes())?;
-        let tf = serde_json::to_vec(&transforms(system, s))?;
-        self.write(self.tf, time, &tf)?;
+        self.write(self.tf, time, &encode_tf(system, s)?)?;
         let mut n = 2;
-        if self
-            .last_scene
-            .is_none_or(|t| time - t >= 1.0 / SCENE_HZ - 1e-9)
-        {
+        if scene_due(self.last_scene, time) {
             self.last_scene = Some(time);
-            let scene = serde_json::to_vec(&scene(system, s))?;
-            self.write(self.scene, time, &scene)?;
+            self.write(self.scene, time, &encode_scene(system, s)?)?;
             n += 1;
         }
         Ok(n)
     }
 
     fn event(&mut self, e: &Event) -> Result<(), RecordError> {
-        let log = Log {
-            timestamp: Time::of(e.time),
-            level: match e.level {
-                EventLevel::Info => 2,
-                EventLevel::Warning => 3,
-                EventLevel::Error => 4,
-            },
-            message: e.message.clone(),
-            name: "coop-teleop".into(),
-            file: format!("{:?}", e.kind),
-            line: 0,
-        };
-        let data = serde_json::to_vec(&log)?;
+        let data = encode_event(e)?;
         self.write(self.log, e.time, &data)
     }
 

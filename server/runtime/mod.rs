@@ -60,6 +60,10 @@ pub struct ServeArgs {
     /// Record the session to MCAP from the start, into this directory (see `[record]`).
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
+    /// Serve the live Foxglove feed (read-only) on this address, e.g. 127.0.0.1:8765,
+    /// overriding `[foxglove] bind`.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<String>,
     /// `--tls self-signed`: serve HTTPS/WSS with a certificate made at start for this
     /// machine's names and addresses; its SHA-256 fingerprint is printed to check against
     /// the browser's warning.
@@ -85,6 +89,9 @@ pub struct Console {
     pub token: String,
     /// The TLS certificate's SHA-256 fingerprint, when serving HTTPS.
     pub fingerprint: Option<String>,
+    /// Where the Foxglove feed listens, when it is on.
+    pub foxglove: Option<SocketAddr>,
+    feed: Option<crate::foxglove::Feed>,
     stop_server: Option<oneshot::Sender<()>>,
     server: Option<tokio::task::JoinHandle<()>>,
     control: Option<control_loop::LoopHandle>,
@@ -105,6 +112,8 @@ pub struct Launch {
     pub config_text: String,
     /// Record from the start into this directory.
     pub record: Option<PathBuf>,
+    /// Serve the Foxglove feed on this address (else on `[foxglove] bind`, if set).
+    pub foxglove: Option<String>,
 }
 
 /// Loads a config file, or the built-in paper simulation for the default path when the file is
@@ -138,6 +147,7 @@ impl Console {
             tls,
             config_text,
             record,
+            foxglove,
         } = launch;
         let (bind, tls) = (bind.as_str(), tls.as_ref());
         if token.len() < MIN_TOKEN_LEN
@@ -159,6 +169,7 @@ impl Console {
         let desk = Arc::new(desk);
         let initial = initial_snapshot(&system, &plan);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(initial));
+        let feed_snapshots = snap_rx.clone();
         let (journal, journal_tx) = Journal::start(
             Arc::clone(&system),
             Arc::clone(&desk),
@@ -193,6 +204,24 @@ impl Console {
             max_connections: listener::connection_cap(plan.server.max_connections),
         };
         let gamepad = crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock);
+        let feed = match foxglove.or_else(|| plan.foxglove.bind.clone()) {
+            Some(bind) => Some(
+                crate::foxglove::Feed::start(
+                    &bind,
+                    &plan.foxglove,
+                    &plan.server.allowed_hosts,
+                    crate::foxglove::hub::Sources {
+                        system: Arc::clone(&system),
+                        desk: Arc::clone(&desk),
+                        snapshots: feed_snapshots,
+                        journal: Arc::clone(&journal.shared),
+                        rate_hz: plan.foxglove.rate_hz,
+                    },
+                )
+                .await?,
+            ),
+            None => None,
+        };
         let registry = Arc::new(listener::Registry::default());
         let app = crate::web::app(
             &plan,
@@ -218,6 +247,8 @@ impl Console {
             addr,
             token,
             fingerprint,
+            foxglove: feed.as_ref().map(|f| f.addr),
+            feed,
             stop_server: Some(stop_tx),
             server: Some(server),
             control: Some(control),
@@ -230,6 +261,9 @@ impl Console {
     pub async fn shutdown(mut self) {
         if let Some(tx) = self.stop_server.take() {
             let _ = tx.send(());
+        }
+        if let Some(feed) = self.feed.take() {
+            feed.stop();
         }
         if let Some(s) = self.server.take() {
             // Open WebSockets do not end a graceful shutdown; give it a moment, then move on.
@@ -415,6 +449,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             tls,
             config_text,
             record: args.record,
+            foxglove: args.foxglove,
         };
         let console = Console::start(plan, launch).await?;
         let addr = console.addr;
@@ -424,6 +459,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             "http"
         };
         println!("listening on {scheme}://{addr}");
+        if let Some(f) = console.foxglove {
+            println!("foxglove feed: ws://{f} (read-only)");
+        }
         println!("operator: {scheme}://{addr}/?token={}", console.token);
         if let Some(f) = &console.fingerprint {
             println!("TLS certificate SHA-256 fingerprint: {f}");

@@ -10,7 +10,7 @@
 //! loop or the other clients.
 
 mod assets;
-mod guard;
+pub(crate) mod guard;
 pub(crate) mod listener;
 pub(crate) mod session;
 pub(crate) mod tls;

@@ -24,6 +24,8 @@ type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 pub struct Server {
     child: Child,
     pub addr: String,
+    /// The Foxglove feed's address, when the server serves one.
+    pub foxglove: Option<String>,
 }
 
 impl Server {
@@ -69,11 +71,15 @@ impl Server {
         let stdout = child.stdout.take().expect("stdout");
         let mut lines = BufReader::new(stdout).lines();
         let mut addr = None;
+        let mut foxglove = None;
         let mut operator_line = None;
         for line in lines.by_ref() {
             let line = line.expect("read stdout");
             if let Some(a) = line.strip_prefix("listening on http://") {
                 addr = Some(a.trim().to_string());
+            }
+            if let Some(f) = line.strip_prefix("foxglove feed: ws://") {
+                foxglove = f.split_whitespace().next().map(str::to_string);
             }
             if line.starts_with("operator: ") {
                 operator_line = Some(line);
@@ -85,7 +91,11 @@ impl Server {
         assert_eq!(op, format!("operator: http://{addr}/?token={TOKEN}"));
         // Keep draining stdout so the child never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
-        Server { child, addr }
+        Server {
+            child,
+            addr,
+            foxglove,
+        }
     }
 
     /// The server's process id.
