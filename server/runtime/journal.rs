@@ -13,7 +13,10 @@
 //! base → mount or world → mount, mount → EE, world → object), `/scene`
 //! (`foxglove.SceneUpdate`, 30 Hz: the bases as boxes, the object as a sphere, the EEs and
 //! their targets as small spheres), `/events` (`foxglove.Log`), and the config as an
-//! attachment. The Foxglove app opens it and shows the robots in 3D and plots any field.
+//! attachment. The Foxglove app opens it and shows the robots in 3D and plots any field. The
+//! channel list and the encoders ([`channels`], [`encode_state`], [`encode_tf`],
+//! [`encode_scene`], [`encode_event`]) are shared with the live Foxglove feed
+//! (`crate::foxglove`), so a file and the feed cannot differ.
 
 use super::desk::Desk;
 use super::snapshot::{Snapshot, freeze_state};
