@@ -1,6 +1,7 @@
 //! Ways in for the fuzz targets in `fuzz/` (cargo feature `fuzzing`, off by default; only
 //! `fuzz/Cargo.toml` enables it) to the decoders of untrusted input that are crate-private:
-//! the rosbridge frame and message parsers of [`crate::ros`]. Each is the function the adapter
+//! the rosbridge frame and message parsers of [`crate::ros`], and what the Foxglove feed makes
+//! of a client's frames ([`crate::foxglove`]). Each is the function the adapter
 //! calls, unchanged, with its error as the text the adapter logs. Not an API: hidden from the
 //! docs, and it changes with the code it wraps.
 
@@ -37,4 +38,29 @@ pub fn rosbridge_odometry(msg: &Value) -> Result<(Iso, BaseVelocity), String> {
     protocol::parse_odometry(msg)
         .map(|m| (m.pose, m.velocity))
         .map_err(|e| e.to_string())
+}
+
+/// Frames a Foxglove feed client sends (`(binary, bytes)`; text frames are read as UTF-8 with
+/// invalid sequences replaced, as no WebSocket text frame can hold them), applied in turn to
+/// one fresh client as the feed applies them: the status frames it answers with (JSON text)
+/// and, after each frame, the client's subscriptions per channel.
+pub fn foxglove_client(frames: &[(bool, &[u8])]) -> Vec<(Vec<String>, Vec<Option<u32>>)> {
+    use crate::foxglove::{hub::Hub, session, wire};
+    let hub = Hub::default();
+    let (client, _queue) = hub.join();
+    frames
+        .iter()
+        .map(|(binary, bytes)| {
+            let op = if *binary {
+                Ok(wire::decode_binary(bytes))
+            } else {
+                wire::decode_text(&String::from_utf8_lossy(bytes))
+            };
+            let replies = session::apply(&client, op)
+                .into_iter()
+                .map(|(level, message)| wire::status(level, message))
+                .collect();
+            (replies, client.subscriptions().to_vec())
+        })
+        .collect()
 }

@@ -80,6 +80,11 @@ impl Subscriber {
             .unwrap_or_else(PoisonError::into_inner)
     }
 
+    /// Per channel (index = channel id − 1), the subscription id, if subscribed.
+    pub(crate) fn subscriptions(&self) -> [Option<u32>; CHANNELS] {
+        *self.slots()
+    }
+
     /// Subscribes channel `channel` (1-based) as `id`.
     pub(crate) fn subscribe(&self, id: u32, channel: u32) -> Result<(), SubscribeError> {
         let index = usize::try_from(channel)

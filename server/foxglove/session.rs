@@ -219,42 +219,49 @@ async fn read_loop(
             return "too many messages";
         }
         let op = match frame {
-            Message::Text(t) => match wire::decode_text(t.as_str()) {
-                Ok(op) => op,
-                Err(e) => {
-                    reply(Level::Error, format!("{e}; nothing was changed"));
-                    continue;
-                }
-            },
-            Message::Binary(b) => wire::decode_binary(&b),
+            Message::Text(t) => wire::decode_text(t.as_str()),
+            Message::Binary(b) => Ok(wire::decode_binary(&b)),
             Message::Close(_) => return "it closed the connection",
             Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => continue,
         };
-        match op {
-            ClientOp::Subscribe(pairs) => {
-                for (id, channel) in pairs {
-                    if let Err(e) = subscriber.subscribe(id, channel) {
-                        reply(Level::Error, format!("cannot subscribe: {e}"));
-                    }
-                }
-            }
-            ClientOp::Unsubscribe(ids) => {
-                for id in ids {
-                    if let Err(e) = subscriber.unsubscribe(id) {
-                        reply(Level::Warning, format!("cannot unsubscribe: {e}"));
-                    }
-                }
-            }
-            ClientOp::Refused(what) => reply(
-                Level::Error,
-                format!(
-                    "this feed is read-only and never accepts commands: {what} is refused; \
-                     nothing was changed"
-                ),
-            ),
+        for (level, message) in apply(subscriber, op) {
+            reply(level, message);
         }
     }
     "it went away"
+}
+
+/// Applies what a client asked for to its subscriptions: the status replies, if any.
+pub(crate) fn apply(
+    subscriber: &Subscriber,
+    op: Result<ClientOp, wire::WireError>,
+) -> Vec<(Level, String)> {
+    let mut replies = Vec::new();
+    match op {
+        Err(e) => replies.push((Level::Error, format!("{e}; nothing was changed"))),
+        Ok(ClientOp::Subscribe(pairs)) => {
+            for (id, channel) in pairs {
+                if let Err(e) = subscriber.subscribe(id, channel) {
+                    replies.push((Level::Error, format!("cannot subscribe: {e}")));
+                }
+            }
+        }
+        Ok(ClientOp::Unsubscribe(ids)) => {
+            for id in ids {
+                if let Err(e) = subscriber.unsubscribe(id) {
+                    replies.push((Level::Warning, format!("cannot unsubscribe: {e}")));
+                }
+            }
+        }
+        Ok(ClientOp::Refused(what)) => replies.push((
+            Level::Error,
+            format!(
+                "this feed is read-only and never accepts commands: {what} is refused; \
+                 nothing was changed"
+            ),
+        )),
+    }
+    replies
 }
 
 #[cfg(test)]
