@@ -2,7 +2,10 @@
 //!
 //! The default layout is the browser's (README, "Gamepad layout"): left stick x/y, right stick
 //! yaw/pitch, triggers z, D-pad left/right roll, D-pad up/down speed scale, LB deadman (hold),
-//! RB precision (hold), A cycle target, Y cycle group, B e-stop, Start reset, X rotation axes.
+//! RB precision (hold), A cycle target, Y cycle group, B e-stop, Start reset, X rotation axes,
+//! R3 (right stick press) the targeted arms' grippers (close; open when all are closed).
+//! With `[gamepad] rumble` the active pad rumbles on the browser's haptic cues, where it has
+//! force feedback ([`crate::rumble`]).
 //! The pad drives only when the operator chose it as input source (`input_source`); its
 //! e-stop button works whatever the source, because stopping is never "driving".
 //!
@@ -15,10 +18,14 @@ use crate::config::GamepadConfig;
 use crate::control::Event;
 use crate::control::safety::OperatorCommand;
 use crate::geometry::AxesFrame;
+use crate::protocol::client::InputSource;
+use crate::rumble::{Cues, Rumbler, cue};
 use crate::runtime::desk::Desk;
+use crate::runtime::snapshot::Snapshot;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use tokio::sync::watch;
 
 /// The state of a standard-layout pad, device-independent: what the mapping reads.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -64,6 +71,8 @@ pub(crate) struct Buttons {
     pub left: bool,
     /// D-pad right.
     pub right: bool,
+    /// Right stick press (R3).
+    pub r3: bool,
 }
 
 /// Turns pad states into commands and button-press events, with the default layout.
@@ -114,6 +123,9 @@ impl Mapper {
         }
         if pressed(b.start, self.last.start) {
             events.push(Event::Reset);
+        }
+        if pressed(b.r3, self.last.r3) {
+            events.push(Event::GripperToggle);
         }
         if pressed(b.x, self.last.x) {
             self.rotation = match self.rotation {
@@ -169,6 +181,7 @@ pub(crate) fn spawn(
     config: &GamepadConfig,
     desk: Arc<Desk>,
     clock: Clock,
+    snapshots: watch::Receiver<Arc<Snapshot>>,
 ) -> Option<GamepadHandle> {
     if !config.enabled {
         return None;
@@ -176,9 +189,10 @@ pub(crate) fn spawn(
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     let deadzone = config.deadzone;
+    let cues = config.rumble.then_some(snapshots);
     let thread = std::thread::Builder::new()
         .name("gamepad".into())
-        .spawn(move || run(deadzone, &desk, clock, &flag));
+        .spawn(move || run(deadzone, &desk, clock, &flag, cues));
     match thread {
         Ok(t) => Some(GamepadHandle {
             stop,
@@ -215,11 +229,18 @@ fn read(pad: &gilrs::Gamepad<'_>) -> PadState {
             down: p(Button::DPadDown),
             left: p(Button::DPadLeft),
             right: p(Button::DPadRight),
+            r3: p(Button::RightThumb),
         },
     }
 }
 
-fn run(deadzone: f64, desk: &Desk, clock: Clock, stop: &AtomicBool) {
+fn run(
+    deadzone: f64,
+    desk: &Desk,
+    clock: Clock,
+    stop: &AtomicBool,
+    mut snapshots: Option<watch::Receiver<Arc<Snapshot>>>,
+) {
     let mut gilrs = match gilrs::Gilrs::new() {
         Ok(g) => g,
         Err(e) => {
@@ -237,6 +258,8 @@ fn run(deadzone: f64, desk: &Desk, clock: Clock, stop: &AtomicBool) {
         None => tracing::info!("no gamepad on the server machine yet (plug one in at any time)"),
     }
     let mut seq: u64 = 0;
+    let mut rumbler = Rumbler::default();
+    let mut cues: Option<Cues> = None;
     while !stop.load(Ordering::Relaxed) {
         while let Some(ev) = gilrs.next_event_blocking(Some(Duration::from_millis(20))) {
             match ev.event {
@@ -267,6 +290,15 @@ fn run(deadzone: f64, desk: &Desk, clock: Clock, stop: &AtomicBool) {
             }
         }
         desk.set_server_gamepad(active.is_some());
+        // Cues while this pad drives (as the browser cues only while its page operates).
+        if let (Some(rx), Some(id)) = (snapshots.as_mut(), active) {
+            let now = Cues::of(&rx.borrow_and_update().output);
+            let driving = desk.operator_input().1.source == InputSource::ServerGamepad;
+            if let Some(c) = cues.and_then(|before| cue(before, now)).filter(|_| driving) {
+                rumbler.play(&mut gilrs, id, c);
+            }
+            cues = Some(now);
+        }
         let Some(pad) = active.and_then(|id| gilrs.connected_gamepad(id)) else {
             continue;
         };

@@ -24,6 +24,7 @@ pub mod modes;
 pub mod natnet;
 pub mod protocol;
 pub mod ros;
+pub(crate) mod rumble;
 pub mod runtime;
 pub mod sets;
 pub(crate) mod sim;

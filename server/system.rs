@@ -156,6 +156,8 @@ pub struct Arm {
     pub max_angular_speed: f64,
     /// Degrees of freedom (display only).
     pub dof: u32,
+    /// It has a gripper (`[unit.arm.gripper]`) the console opens and closes.
+    pub gripper: bool,
 }
 
 impl Arm {

@@ -801,6 +801,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
                 .map(|(_, a)| ArmFeedback {
                     mount_from_ee: a.ee_pose(),
                     link_ok: a.link(now).up,
+                    gripper: None,
                 })
                 .collect(),
         };

@@ -11,6 +11,7 @@
 //! then sends commands; on shutdown it is dropped, which must stop its robots (a zero velocity
 //! to every base) as far as its transport allows.
 
+use crate::control::gripper::{GripperFeedback, GripperState};
 use crate::control::safety::OperatorInput;
 use crate::control::{
     ArmFeedback, BaseFeedback, Controller, Event, Stamped, TickInput, TickOutput,
@@ -83,6 +84,20 @@ pub trait Manipulator: Send {
     fn link(&self, now: f64) -> Link;
 }
 
+/// An arm's gripper, opened and closed on the operator's command.
+pub trait Gripper: Send {
+    /// Sends the gripper's command (true = close). Called every tick once the operator has
+    /// commanded it (never before: nothing opens or closes at start-up).
+    fn command(&mut self, now: f64, close: bool);
+    /// What it reports now ([`GripperState::Unknown`] when nothing is known).
+    fn state(&self, now: f64) -> GripperState;
+    /// Whether it reports its state at all (a gripper without feedback is taken to do what it
+    /// was told).
+    fn reports(&self) -> bool;
+    /// Connection state now.
+    fn link(&self, now: f64) -> Link;
+}
+
 /// A source of base localisation (motion capture, ROS pose topics, the simulator).
 pub trait PoseSource: Send {
     /// Writes the latest pose of each base's tracked body (`world_from_body`, controller time
@@ -104,6 +119,8 @@ pub struct ObjectTruth {
     pub strain: f64,
     /// Largest strain seen since the grasp began, metres.
     pub max_strain: f64,
+    /// Every gripper of the grasp holds it (closed); with one open the object is dropped.
+    pub held: bool,
 }
 
 /// Something with its own dynamics that the control loop drives around every tick (the
@@ -127,6 +144,8 @@ pub struct Backends {
     pub bases: Vec<Box<dyn MobileBase>>,
     /// One per arm, in system order.
     pub arms: Vec<Box<dyn Manipulator>>,
+    /// Per arm, in system order: its gripper, if it has one.
+    pub grippers: Vec<Option<Box<dyn Gripper>>>,
     /// Base localisation.
     pub poses: Box<dyn PoseSource>,
     /// Things with dynamics to advance each tick.
@@ -144,6 +163,8 @@ pub struct TickRecord {
     pub base_links: Vec<Link>,
     /// Per arm: its link.
     pub arm_links: Vec<Link>,
+    /// Per arm: its gripper's link, if it has a gripper.
+    pub gripper_links: Vec<Option<Link>>,
     /// The held object's ground truth, when a simulator knows it.
     pub truth: Option<ObjectTruth>,
 }
@@ -158,7 +179,7 @@ impl Backends {
         operator: OperatorInput,
         events: Vec<Event>,
         poses: &mut Vec<Option<Stamped>>,
-    ) -> (TickInput, Vec<Link>, Vec<Link>) {
+    ) -> (TickInput, Vec<Link>, Vec<Link>, Vec<Option<Link>>) {
         let (n, m) = (system.n(), system.m());
         poses.resize(m, None);
         for s in &mut self.steppers {
@@ -167,6 +188,9 @@ impl Backends {
         self.poses.poses(now, poses);
         let base_links: Vec<Link> = self.bases.iter().map(|b| b.link(now)).collect();
         let arm_links: Vec<Link> = self.arms.iter().map(|a| a.link(now)).collect();
+        let gripper_links: Vec<Option<Link>> = (0..n)
+            .map(|i| Some(self.grippers.get(i)?.as_ref()?.link(now)))
+            .collect();
         let input = TickInput {
             time: now,
             operator,
@@ -181,10 +205,17 @@ impl Backends {
                 .map(|i| ArmFeedback {
                     mount_from_ee: self.arms[i].ee_pose(),
                     link_ok: arm_links[i].up,
+                    gripper: self.grippers.get(i).and_then(Option::as_ref).map(|g| {
+                        GripperFeedback {
+                            state: g.state(now),
+                            reports: g.reports(),
+                            link_ok: gripper_links[i].as_ref().is_some_and(|l| l.up),
+                        }
+                    }),
                 })
                 .collect(),
         };
-        (input, base_links, arm_links)
+        (input, base_links, arm_links, gripper_links)
     }
 
     /// One control tick at `now`: advances whatever has dynamics, reads localisation and
@@ -199,7 +230,7 @@ impl Backends {
         events: Vec<Event>,
         poses: &mut Vec<Option<Stamped>>,
     ) -> TickRecord {
-        let (input, base_links, arm_links) =
+        let (input, base_links, arm_links, gripper_links) =
             self.read(controller.system(), now, operator, events, poses);
         let mount_from_ee = input.arms.iter().map(|a| a.mount_from_ee).collect();
         let output = controller.step(&input);
@@ -209,6 +240,11 @@ impl Backends {
         for (a, t) in self.arms.iter_mut().zip(&output.arm_targets) {
             if let Some(t) = t {
                 a.set_target(now, t);
+            }
+        }
+        for (g, status) in self.grippers.iter_mut().zip(&output.grippers) {
+            if let (Some(g), Some(close)) = (g, status.and_then(|s| s.commanded)) {
+                g.command(now, close);
             }
         }
         let grasp = output.object.as_ref().filter(|o| o.held).map(|o| o.grasp);
@@ -222,6 +258,7 @@ impl Backends {
             mount_from_ee,
             base_links,
             arm_links,
+            gripper_links,
             truth,
         }
     }

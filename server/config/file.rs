@@ -331,6 +331,9 @@ pub struct GamepadConfig {
     pub enabled: bool,
     /// Stick deadzone, 0 to 0.9. Default 0.1.
     pub deadzone: f64,
+    /// Rumble when a limit starts acting, the grasp strain reaches its warning level or motion
+    /// freezes, on a pad that supports force feedback. Default true.
+    pub rumble: bool,
 }
 
 impl Default for GamepadConfig {
@@ -338,6 +341,7 @@ impl Default for GamepadConfig {
         GamepadConfig {
             enabled: false,
             deadzone: 0.1,
+            rumble: true,
         }
     }
 }

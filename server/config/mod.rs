@@ -32,12 +32,14 @@ pub use localisation::{
     UpAxis,
 };
 pub use plan::{
-    BackendPlan, BodySelector, Drive, LocalisationPlan, NatNetPlan, NatNetSettings, OdometryAnchor,
-    Plan, RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimPlan, default_name,
+    BackendPlan, BodySelector, Drive, GripperPlan, LocalisationPlan, NatNetPlan, NatNetSettings,
+    OdometryAnchor, Plan, RobotPlan, SimArmSetup, SimBaseModel, SimBaseSetup, SimGripperSetup,
+    SimPlan, default_name,
 };
 pub use unit::{
-    ArmConfig, BaseConfig, BaseKind, CmdVelType, DynamicsConfig, LocaliseFrom, PoseConfig,
-    ReachConfig, RosVersion, RosbridgeConfig, SimArmConfig, SimBaseConfig, UnitConfig,
+    ArmConfig, BaseConfig, BaseKind, CmdVelType, DynamicsConfig, GripperConfig, GripperMsgType,
+    GripperStateType, LocaliseFrom, PoseConfig, ReachConfig, RosVersion, RosbridgeConfig,
+    SimArmConfig, SimBaseConfig, UnitConfig,
 };
 pub use validate::RobotParts;
 

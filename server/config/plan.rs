@@ -12,7 +12,8 @@ use super::localisation::{
     FilterConfig, LocalisationSource, NatNetConfig, SimMocapConfig, Transport, UpAxis,
 };
 use super::unit::{
-    ArmConfig, BaseConfig, LocaliseFrom, PoseConfig, ReachConfig, RosbridgeConfig, SimBaseConfig,
+    ArmConfig, BaseConfig, GripperConfig, GripperMsgType, GripperStateType, LocaliseFrom,
+    PoseConfig, ReachConfig, RosbridgeConfig, SimBaseConfig,
 };
 use super::validate::RobotParts;
 use crate::control::dynamics::BaseDynamics;
@@ -207,6 +208,56 @@ pub struct RobotPlan {
     pub ca_file: Option<PathBuf>,
     /// With odometry localisation (`localise_from = "odometry"`): how its odometry is anchored.
     pub odometry_anchor: Option<OdometryAnchor>,
+    /// Its arm's gripper, when it has one (`[unit.arm.gripper]`).
+    pub gripper: Option<GripperPlan>,
+}
+
+/// A rosbridge arm's gripper, defaults applied.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GripperPlan {
+    /// The command topic.
+    pub topic: String,
+    /// Its message type.
+    pub msg_type: GripperMsgType,
+    /// The opening that means open, metres.
+    pub open_m: f64,
+    /// The opening that means closed, metres.
+    pub closed_m: f64,
+    /// `max_effort` of a control_msgs/GripperCommand, newtons.
+    pub max_effort: f64,
+    /// The state topic, if any.
+    pub state_topic: Option<String>,
+    /// Its message type.
+    pub state_type: GripperStateType,
+    /// A reported opening at or below this is closed, metres.
+    pub closed_below_m: f64,
+    /// A reported opening at or above this is open, metres.
+    pub open_above_m: f64,
+}
+
+impl GripperPlan {
+    /// The plan of a rosbridge arm's checked gripper section (`topic` empty if it was missing,
+    /// which validation refuses).
+    pub fn of(g: &GripperConfig) -> GripperPlan {
+        let msg_type = g.msg_type.unwrap_or_default();
+        let open_m = g.open_m.unwrap_or(0.08);
+        let closed_m = g.closed_m.unwrap_or(0.0);
+        let range = open_m - closed_m;
+        GripperPlan {
+            topic: g.topic.clone().unwrap_or_default(),
+            msg_type,
+            open_m,
+            closed_m,
+            max_effort: g.max_effort.unwrap_or(20.0),
+            state_topic: g.state_topic.clone(),
+            state_type: g.state_type.unwrap_or(match msg_type {
+                GripperMsgType::Bool => GripperStateType::Bool,
+                _ => GripperStateType::Float64,
+            }),
+            closed_below_m: g.closed_below_m.unwrap_or(closed_m + 0.1 * range),
+            open_above_m: g.open_above_m.unwrap_or(open_m - 0.1 * range),
+        }
+    }
 }
 
 /// How a base's odometry becomes a world pose: its first message is taken to be the base at
@@ -241,6 +292,7 @@ impl RobotPlan {
             rosbridge,
             Path::new(""),
             Iso::identity(),
+            None,
         ))
     }
 }
@@ -251,6 +303,7 @@ fn robot_plan(
     rosbridge: &RosbridgeConfig,
     dir: &Path,
     base_from_body: Iso,
+    gripper: Option<&GripperConfig>,
 ) -> RobotPlan {
     let odometry = rosbridge.localise_from == LocaliseFrom::Odometry;
     RobotPlan {
@@ -270,6 +323,7 @@ fn robot_plan(
                 .map_or_else(Iso::identity, iso),
             base_from_body,
         }),
+        gripper: gripper.filter(|_| parts.arm).map(GripperPlan::of),
     }
 }
 
@@ -317,6 +371,17 @@ pub struct SimArmSetup {
     pub mount_from_ee: Iso,
     /// Time constant of the EE's convergence on its target, seconds.
     pub time_constant_s: f64,
+    /// Its gripper, if it has one.
+    pub gripper: Option<SimGripperSetup>,
+}
+
+/// One simulated gripper.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimGripperSetup {
+    /// Seconds from open to closed (and back).
+    pub close_time_s: f64,
+    /// It starts closed.
+    pub start_closed: bool,
 }
 
 /// Builds the plan of a config that [`super::validate::validate`] accepted; `file` names the
@@ -345,6 +410,7 @@ pub(super) fn build(config: &Config, file: &Path) -> Plan {
                 rb,
                 dir,
                 base_from_body,
+                u.arm.as_ref().and_then(|a| a.gripper.as_ref()),
             ))
         })
         .collect();
@@ -480,6 +546,7 @@ fn build_arm(unit: usize, unit_id: &str, ac: &ArmConfig, base: Option<usize>) ->
         max_speed: ac.max_speed,
         max_angular_speed: ac.max_angular_speed,
         dof: ac.dof.unwrap_or(6),
+        gripper: ac.gripper.is_some(),
     }
 }
 
@@ -588,6 +655,14 @@ fn sim_plan(config: &Config, system: &System) -> SimPlan {
                     .and_then(|s| s.initial_ee.as_ref())
                     .map_or_else(|| default_ee(&a.reach), iso),
                 time_constant_s: sim.map_or(0.04, |s| s.time_constant_s),
+                gripper: config.units[a.unit]
+                    .arm
+                    .as_ref()
+                    .and_then(|c| c.gripper.as_ref())
+                    .map(|g| SimGripperSetup {
+                        close_time_s: g.close_time_s.unwrap_or(0.5),
+                        start_closed: g.start_closed.unwrap_or(false),
+                    }),
             }
         })
         .collect();

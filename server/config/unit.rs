@@ -146,6 +146,81 @@ pub struct ArmConfig {
     /// Simulation of this arm.
     #[serde(default)]
     pub sim: SimArmConfig,
+    /// Its gripper, if it has one the console opens and closes.
+    #[serde(default)]
+    pub gripper: Option<GripperConfig>,
+}
+
+/// An arm's gripper (`[unit.arm.gripper]`). A simulated arm's gripper takes `close_time_s` and
+/// `start_closed`; a rosbridge arm's takes the topic keys. Every key is optional except a
+/// rosbridge gripper's `topic`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Simulator: seconds from fully open to closed (and from closed to open). Default 0.5.
+    #[serde(default)]
+    pub close_time_s: Option<f64>,
+    /// Simulator: the gripper starts closed (on the object) instead of open. Default false.
+    #[serde(default)]
+    pub start_closed: Option<bool>,
+    /// rosbridge: the command topic, e.g. "/gripper/command". Required for a rosbridge arm.
+    #[serde(default)]
+    pub topic: Option<String>,
+    /// rosbridge: the message type of `topic`: "float64" (std_msgs/Float64, the opening in
+    /// metres; default), "bool" (std_msgs/Bool, true = closed) or "gripper_command"
+    /// (control_msgs/GripperCommand: `position` the opening in metres, `max_effort`).
+    #[serde(default, rename = "type")]
+    pub msg_type: Option<GripperMsgType>,
+    /// rosbridge: the opening that means open, metres (float64, gripper_command). Default 0.08.
+    #[serde(default)]
+    pub open_m: Option<f64>,
+    /// rosbridge: the opening that means closed, metres (float64, gripper_command). Default 0.
+    #[serde(default)]
+    pub closed_m: Option<f64>,
+    /// rosbridge, gripper_command: the `max_effort` sent with each command, newtons. Default 20.
+    #[serde(default)]
+    pub max_effort: Option<f64>,
+    /// rosbridge: a topic the gripper reports its state on (optional). Without one the console
+    /// takes the gripper to do what it was told, and says its state is not reported.
+    #[serde(default)]
+    pub state_topic: Option<String>,
+    /// rosbridge: the message type of `state_topic`: "float64" (std_msgs/Float64, the opening
+    /// in metres) or "bool" (std_msgs/Bool, true = closed). Default "bool" with `type = "bool"`,
+    /// else "float64".
+    #[serde(default)]
+    pub state_type: Option<GripperStateType>,
+    /// rosbridge, float64 state: an opening at or below this counts as closed (a gripper stops
+    /// on the object before it is fully closed), metres. Default `closed_m` plus 10 % of the
+    /// range.
+    #[serde(default)]
+    pub closed_below_m: Option<f64>,
+    /// rosbridge, float64 state: an opening at or above this counts as open, metres. Default
+    /// `open_m` less 10 % of the range.
+    #[serde(default)]
+    pub open_above_m: Option<f64>,
+}
+
+/// The message type of a rosbridge gripper's command topic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperMsgType {
+    /// std_msgs/Float64: the opening, metres (`open_m` or `closed_m`).
+    #[default]
+    Float64,
+    /// std_msgs/Bool: true = closed.
+    Bool,
+    /// control_msgs/GripperCommand: `position` (the opening, metres) and `max_effort`.
+    GripperCommand,
+}
+
+/// The message type of a rosbridge gripper's state topic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperStateType {
+    /// std_msgs/Float64: the opening, metres.
+    Float64,
+    /// std_msgs/Bool: true = closed.
+    Bool,
 }
 
 fn default_arm_speed() -> f64 {

@@ -6,7 +6,10 @@
 use super::error::{ConfigIssue, FieldPath};
 use super::file::Config;
 use super::localisation::{LocalisationSource, NatNetConfig, Transport};
-use super::unit::{ArmConfig, BaseConfig, CmdVelType, LocaliseFrom, RosbridgeConfig, UnitConfig};
+use super::unit::{
+    ArmConfig, BaseConfig, CmdVelType, GripperConfig, GripperMsgType, GripperStateType,
+    LocaliseFrom, RosbridgeConfig, UnitConfig,
+};
 use crate::system::MAX_PARTS;
 use std::net::Ipv4Addr;
 use std::path::{Path, PathBuf};
@@ -639,6 +642,9 @@ fn units(config: &Config, c: &mut Checks) {
         if let Some(rb) = &uc.rosbridge {
             rosbridge_section(&mut u, RobotParts::of(uc), rb);
         }
+        if let Some(g) = uc.arm.as_ref().and_then(|a| a.gripper.as_ref()) {
+            gripper(g, uc.rosbridge.as_ref(), &mut u);
+        }
         // Who localises this unit's base.
         if let Some(bc) = &uc.base {
             match (source, &uc.rosbridge) {
@@ -905,6 +911,161 @@ fn arm(ac: &ArmConfig, on_base: bool, u: &mut UnitChecks<'_>) {
     }
 }
 
+/// An arm's `[unit.arm.gripper]`: the simulator's keys for a simulated arm, the topic keys for
+/// a rosbridge arm (`rb`), each checked for range and coherence.
+fn gripper(g: &GripperConfig, rb: Option<&RosbridgeConfig>, u: &mut UnitChecks<'_>) {
+    let key = |k: &'static str| ["arm", "gripper", k];
+    let Some(rb) = rb else {
+        let ros_only = [
+            ("topic", g.topic.is_some()),
+            ("type", g.msg_type.is_some()),
+            ("open_m", g.open_m.is_some()),
+            ("closed_m", g.closed_m.is_some()),
+            ("max_effort", g.max_effort.is_some()),
+            ("state_topic", g.state_topic.is_some()),
+            ("state_type", g.state_type.is_some()),
+            ("closed_below_m", g.closed_below_m.is_some()),
+            ("open_above_m", g.open_above_m.is_some()),
+        ];
+        for (field, given) in ros_only {
+            u.check(&key(field), !given, || {
+                "only for an arm driven through rosbridge (this unit has no [unit.rosbridge]: \
+                 its gripper is simulated, set close_time_s instead)"
+                    .into()
+            });
+        }
+        if let Some(t) = g.close_time_s {
+            u.check(&key("close_time_s"), pos(t) && t <= 10.0, || {
+                format!("must be > 0 and <= 10 seconds (got {t})")
+            });
+        }
+        return;
+    };
+    for (field, given) in [
+        ("close_time_s", g.close_time_s.is_some()),
+        ("start_closed", g.start_closed.is_some()),
+    ] {
+        u.check(&key(field), !given, || {
+            "only for a simulated gripper (this arm is driven through rosbridge)".into()
+        });
+    }
+    let plan = super::plan::GripperPlan::of(g);
+    match &g.topic {
+        None => u.issue(
+            &key("topic"),
+            "required for a rosbridge arm: the gripper's command topic, e.g. \"/gripper/command\""
+                .into(),
+        ),
+        Some(t) => {
+            if let Err(e) = check_name(t, true) {
+                u.issue(&key("topic"), e);
+            }
+        }
+    }
+    if let Some(t) = &g.state_topic {
+        if let Err(e) = check_name(t, true) {
+            u.issue(&key("state_topic"), e);
+        } else if g.topic.as_ref() == Some(t) {
+            u.issue(
+                &key("state_topic"),
+                format!(
+                    "`{t}` is also the command `topic`; each topic carries one kind of message"
+                ),
+            );
+        }
+    }
+    let others = section_topics(rb);
+    for (field, topic) in [("topic", &g.topic), ("state_topic", &g.state_topic)] {
+        let Some(topic) = topic else { continue };
+        if let Some((other, _)) = others
+            .iter()
+            .find(|(_, t)| t.as_deref() == Some(topic.as_str()))
+        {
+            u.issue(
+                &key(field),
+                format!(
+                    "`{topic}` is also rosbridge `{other}`; each topic carries one kind of message"
+                ),
+            );
+        }
+    }
+    let uses_openings = plan.msg_type != GripperMsgType::Bool
+        || (g.state_topic.is_some() && plan.state_type == GripperStateType::Float64);
+    if uses_openings {
+        for (field, v) in [("open_m", plan.open_m), ("closed_m", plan.closed_m)] {
+            u.check(&key(field), within(v, 0.0, 1.0), || {
+                format!("must be between 0 and 1 m (got {v})")
+            });
+        }
+        u.check(&key("open_m"), plan.open_m > plan.closed_m, || {
+            format!(
+                "must be greater than closed_m ({}): the opening of an open gripper (got {})",
+                plan.closed_m, plan.open_m
+            )
+        });
+    } else {
+        for (field, given) in [("open_m", g.open_m), ("closed_m", g.closed_m)] {
+            u.check(&key(field), given.is_none(), || {
+                "not used: a std_msgs/Bool gripper has no opening (true = closed)".into()
+            });
+        }
+    }
+    if plan.msg_type == GripperMsgType::GripperCommand {
+        let e = plan.max_effort;
+        u.check(&key("max_effort"), within(e, 0.0, 10_000.0), || {
+            format!("must be between 0 and 10000 N (got {e})")
+        });
+    } else {
+        u.check(&key("max_effort"), g.max_effort.is_none(), || {
+            "only sent with type = \"gripper_command\" (control_msgs/GripperCommand)".into()
+        });
+    }
+    let float_state = g.state_topic.is_some() && plan.state_type == GripperStateType::Float64;
+    if float_state {
+        let (lo, hi) = (plan.closed_below_m, plan.open_above_m);
+        u.check(
+            &key("closed_below_m"),
+            lo.is_finite() && lo >= plan.closed_m && lo < hi,
+            || {
+                format!(
+                    "must be at least closed_m ({}) and below open_above_m ({hi}) (got {lo})",
+                    plan.closed_m
+                )
+            },
+        );
+        u.check(
+            &key("open_above_m"),
+            hi.is_finite() && hi <= plan.open_m,
+            || format!("must be at most open_m ({}) (got {hi})", plan.open_m),
+        );
+    } else {
+        for (field, given) in [
+            ("closed_below_m", g.closed_below_m),
+            ("open_above_m", g.open_above_m),
+        ] {
+            u.check(&key(field), given.is_none(), || {
+                "only used with a float64 state_topic".into()
+            });
+        }
+    }
+    if g.state_topic.is_none() {
+        u.check(&key("state_type"), g.state_type.is_none(), || {
+            "only used with a state_topic: set it or remove this".into()
+        });
+    }
+}
+
+/// The topics of a `[unit.rosbridge]` section, by field name.
+fn section_topics(rb: &RosbridgeConfig) -> [(&'static str, &Option<String>); 5] {
+    [
+        ("cmd_vel_topic", &rb.cmd_vel_topic),
+        ("ee_target_topic", &rb.ee_target_topic),
+        ("ee_pose_topic", &rb.ee_pose_topic),
+        ("odom_topic", &rb.odom_topic),
+        ("pose_topic", &rb.pose_topic),
+    ]
+}
+
 fn rosbridge_section(u: &mut UnitChecks<'_>, parts: RobotParts, rb: &RosbridgeConfig) {
     let key = |k: &'static str| ["rosbridge", k];
     if let Err(e) = check_url(&rb.url) {
@@ -967,13 +1128,7 @@ fn rosbridge_section(u: &mut UnitChecks<'_>, parts: RobotParts, rb: &RosbridgeCo
             _ => {}
         }
     }
-    let topics = [
-        ("cmd_vel_topic", &rb.cmd_vel_topic),
-        ("ee_target_topic", &rb.ee_target_topic),
-        ("ee_pose_topic", &rb.ee_pose_topic),
-        ("odom_topic", &rb.odom_topic),
-        ("pose_topic", &rb.pose_topic),
-    ];
+    let topics = section_topics(rb);
     for (i, (field, topic)) in topics.iter().enumerate() {
         let Some(topic) = topic else { continue };
         if let Err(e) = check_name(topic, true) {

@@ -252,6 +252,9 @@ impl Controller {
             } else if m.mount_from_ee[a].is_none() {
                 out.freeze.push(Freeze::NoFeedback(a));
             }
+            if let Some(g) = self.grippers[a].filter(|g| !g.holds()) {
+                out.freeze.push(Freeze::Gripper(a, g.shown_state()));
+            }
         }
     }
 

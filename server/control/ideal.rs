@@ -104,6 +104,7 @@ impl IdealPlant {
                         stamp: self.time,
                     }),
                     link_ok: true,
+                    gripper: None,
                 })
                 .collect(),
         }

@@ -26,6 +26,9 @@ mod cooperative;
 pub(crate) mod dynamics;
 pub(crate) mod filter;
 pub(crate) mod formation;
+pub mod gripper;
+#[cfg(test)]
+mod gripper_rule_tests;
 pub mod ideal;
 pub(crate) mod limits;
 pub(crate) mod object;
@@ -42,6 +45,7 @@ use crate::system::{Part, System};
 use dynamics::CommandLog;
 use filter::PoseFilter;
 use formation::Follower;
+use gripper::{GripperError, GripperFeedback, GripperState, GripperStatus};
 use limits::{Limit, LimitKind, cap_velocity, limit_acceleration};
 use nalgebra::{Rotation2, Vector2, Vector3};
 use object::HeldObject;
@@ -73,6 +77,8 @@ pub struct ArmFeedback {
     pub mount_from_ee: Option<Stamped>,
     /// The arm's robot connection is up.
     pub link_ok: bool,
+    /// Its gripper's feedback, when it has a gripper.
+    pub gripper: Option<GripperFeedback>,
 }
 
 /// A discrete operator request.
@@ -93,6 +99,16 @@ pub enum Event {
     Estop,
     /// Clear the e-stop.
     Reset,
+    /// Close (`close` true) or open the gripper of an arm (a part id, `husky.arm`).
+    Gripper {
+        /// The arm's part id.
+        arm: String,
+        /// Close it (true) or open it.
+        close: bool,
+    },
+    /// The gripper button of the server's gamepad: the grippers of the targeted arms (of a
+    /// targeted base's unit too) close, or open when they are all closed.
+    GripperToggle,
     /// Choose the axes of group-4 object motion.
     Frames {
         /// Translation axes, if changed.
@@ -108,6 +124,22 @@ pub enum EventError {
     /// The mode selection is invalid.
     #[error(transparent)]
     Mode(#[from] ModeError),
+    /// A gripper request was refused.
+    #[error(transparent)]
+    Gripper(#[from] GripperError),
+    /// A cooperative mode needs every grasping gripper holding; this one does not.
+    #[error(
+        "group {group} needs every grasping gripper closed: the gripper of {arm} is {state} \
+         (close it first)"
+    )]
+    GripperOpen {
+        /// The group that was asked for.
+        group: u8,
+        /// The arm whose gripper does not hold.
+        arm: String,
+        /// What its gripper is doing.
+        state: &'static str,
+    },
 }
 
 impl EventError {
@@ -119,6 +151,8 @@ impl EventError {
             EventError::Mode(ModeError::UnknownPart(_)) => "unknown_part",
             EventError::Mode(ModeError::BadTargets { .. }) => "bad_targets",
             EventError::Mode(_) => "bad_mode",
+            EventError::Gripper(g) => g.code(),
+            EventError::GripperOpen { .. } => "gripper_open",
         }
     }
 }
@@ -158,6 +192,9 @@ pub enum Freeze {
     /// The grasp strain measured from EE feedback passed `[control.strain] freeze_m`: the
     /// pair of arms whose distance changed most, and by how much (metres).
     Strain(usize, usize, f64),
+    /// A grasping arm's gripper does not hold (it opened, its report disagrees with the
+    /// command, or its link is down): what it is doing.
+    Gripper(usize, GripperState),
 }
 
 /// How strained the held object is, measured from EE feedback.
@@ -245,6 +282,8 @@ pub struct TickOutput {
     pub moving: bool,
     /// The mode changed while the sticks were deflected: centre them to move in the new mode.
     pub recentre: bool,
+    /// Per arm: its gripper (what was commanded, what it reports); `None` without one.
+    pub grippers: Vec<Option<GripperStatus>>,
 }
 
 /// The control core's state. See the module documentation for the tick.
@@ -285,6 +324,8 @@ pub struct Controller {
     /// After a mode change the command counts as zero until every axis is back near centre,
     /// so a stick held through a mode switch never becomes motion in the new mode.
     recentre: bool,
+    /// Per arm: its gripper, `None` without one.
+    grippers: Vec<Option<GripperStatus>>,
 }
 
 /// Largest axis deflection that counts as "centred" after a mode change.
@@ -327,6 +368,16 @@ impl Controller {
             tick: 0,
             last_mode: ModeSelector::new(n, m).mode(),
             recentre: false,
+            grippers: system
+                .arms
+                .iter()
+                .map(|a| {
+                    a.gripper.then_some(GripperStatus {
+                        commanded: None,
+                        feedback: GripperFeedback::default(),
+                    })
+                })
+                .collect(),
             filter: FilterConfig::default(),
             system,
             config,
@@ -384,6 +435,15 @@ impl Controller {
         };
         self.last_time = Some(input.time.max(self.last_time.unwrap_or(f64::NEG_INFINITY)));
         self.tick += 1;
+        for (i, g) in self.grippers.iter_mut().enumerate() {
+            if let Some(g) = g {
+                g.feedback = input
+                    .arms
+                    .get(i)
+                    .and_then(|a| a.gripper)
+                    .unwrap_or_default();
+            }
+        }
 
         let event_results = input.events.iter().map(|e| self.apply_event(e)).collect();
         let mode = self.modes.mode();
@@ -448,6 +508,7 @@ impl Controller {
             stop_margins: vec![None; n],
             moving: false,
             recentre: self.recentre,
+            grippers: Vec::new(),
         };
         if safety.estop {
             // Nothing moves: bases stop, every arm target stays where it is in its mount frame.
@@ -478,6 +539,7 @@ impl Controller {
             );
         }
         out.arm_targets.clone_from(&self.targets);
+        out.grippers.clone_from(&self.grippers);
         out.object = self.object_status(&measured);
         out.limits.sort_by(|a, b| {
             a.margin
@@ -552,13 +614,43 @@ impl Controller {
     fn apply_event(&mut self, event: &Event) -> Result<(), EventError> {
         match event {
             Event::CycleGroup => {
-                self.modes.cycle_group();
+                let mut next = self.modes.clone();
+                next.cycle_group();
+                self.enter(next)?;
             }
             Event::CycleTarget => {
-                self.modes.cycle_target();
+                let mut next = self.modes.clone();
+                next.cycle_target();
+                self.enter(next)?;
             }
             Event::Select { group, targets } => {
-                self.modes.select(&self.system, *group, targets)?;
+                let mut next = self.modes.clone();
+                next.select(&self.system, *group, targets)?;
+                self.enter(next)?;
+            }
+            Event::Gripper { arm, close } => {
+                let i = match self.system.part(arm) {
+                    Some(Part::Arm(i)) if self.grippers[i].is_some() => i,
+                    _ => return Err(GripperError::NoGripper(arm.clone()).into()),
+                };
+                self.check_gripper(i, *close)?;
+                self.command_gripper(i, *close);
+            }
+            Event::GripperToggle => {
+                let arms = self.targeted_grippers();
+                if arms.is_empty() {
+                    let mode = crate::modes::describe(&self.system, &self.modes.mode());
+                    return Err(GripperError::NoGripper(mode.targets.join(", ")).into());
+                }
+                let close = !arms
+                    .iter()
+                    .all(|i| self.grippers[*i].is_some_and(|g| g.commanded == Some(true)));
+                for i in &arms {
+                    self.check_gripper(*i, close)?;
+                }
+                for i in arms {
+                    self.command_gripper(i, close);
+                }
             }
             Event::Estop => self.safety.estop(),
             Event::Reset => self.safety.reset(),
@@ -575,6 +667,71 @@ impl Controller {
             }
         }
         Ok(())
+    }
+
+    /// Makes `next` the mode selection, unless its mode is cooperative and a gripper of its
+    /// grasp set does not hold (DESIGN §4's rule needs the object grasped).
+    fn enter(&mut self, next: ModeSelector) -> Result<(), EventError> {
+        let mode = next.mode();
+        if mode.group.cooperative() {
+            for a in next.grasp().iter() {
+                if let Some(g) = self.grippers[a].filter(|g| !g.holds()) {
+                    return Err(EventError::GripperOpen {
+                        group: mode.group.number(),
+                        arm: self.system.arms[a].id.clone(),
+                        state: gripper_words(&g),
+                    });
+                }
+            }
+        }
+        self.modes = next;
+        Ok(())
+    }
+
+    /// The arms with a gripper that the current mode targets: a targeted arm, or the arm of a
+    /// targeted base's unit.
+    fn targeted_grippers(&self) -> Vec<usize> {
+        let mut arms: Vec<usize> = Vec::new();
+        for part in self.modes.mode().parts() {
+            match part {
+                Part::Arm(i) => arms.push(i),
+                Part::Base(j) => arms.extend(self.system.bases[j].arms.iter().copied()),
+            }
+        }
+        arms.retain(|i| self.grippers[*i].is_some());
+        arms.dedup();
+        arms
+    }
+
+    /// Whether arm `i`'s gripper may be closed (`close`) or opened now.
+    fn check_gripper(&self, i: usize, close: bool) -> Result<(), GripperError> {
+        let id = || self.system.arms[i].id.clone();
+        let Some(g) = self.grippers[i] else {
+            return Err(GripperError::NoGripper(id()));
+        };
+        if self.safety.latched() {
+            return Err(GripperError::Estop(id()));
+        }
+        if !g.feedback.link_ok {
+            return Err(GripperError::LinkDown(id()));
+        }
+        let cooperative = self.modes.mode().group.cooperative() || self.previous.is_some();
+        let holding = self.object.as_ref().is_some_and(|o| o.grasp.contains(i));
+        if !close && cooperative && holding {
+            return Err(GripperError::HoldsObject(id()));
+        }
+        Ok(())
+    }
+
+    /// Commands arm `i`'s gripper. Opening a gripper of the held object's grasp (in group 1)
+    /// releases the object: it is established again on the next cooperative mode.
+    fn command_gripper(&mut self, i: usize, close: bool) {
+        if let Some(g) = self.grippers[i].as_mut() {
+            g.commanded = Some(close);
+        }
+        if !close && self.object.as_ref().is_some_and(|o| o.grasp.contains(i)) {
+            self.object = None;
+        }
     }
 
     /// Calibrates, filters and predicts every base's pose to now; takes in the EE feedback.
@@ -868,6 +1025,18 @@ impl Controller {
             }
             None => None,
         }
+    }
+}
+
+/// What a gripper that does not hold is doing, in words ("open", "closing", "not commanded
+/// closed", "not connected").
+pub(crate) fn gripper_words(g: &GripperStatus) -> &'static str {
+    if !g.feedback.link_ok {
+        "not connected"
+    } else if g.commanded != Some(true) && g.shown_state() == GripperState::Unknown {
+        "not commanded closed"
+    } else {
+        g.shown_state().word()
     }
 }
 

@@ -46,6 +46,20 @@ pub enum ClientMessage {
     InputSource(InputSourceChoice),
     /// Start or stop recording the session (to `[record] dir`).
     Record(RecordChoice),
+    /// Close or open an arm's gripper (no deadman needed; refused while the e-stop is
+    /// latched, and opening one that holds the object in a cooperative group).
+    Gripper(GripperChoice),
+}
+
+/// `gripper`: close (`close: true`) or open the gripper of `arm`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GripperChoice {
+    /// The arm's part id, e.g. `aliengo.arm` (`hello.system.units[].arm.gripper` says which
+    /// arms have one).
+    pub arm: String,
+    /// Close it (true) or open it (false).
+    pub close: bool,
 }
 
 /// `record`: start (`on: true`) or stop recording.
@@ -165,6 +179,7 @@ impl ClientMessage {
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
             ClientMessage::Record(_) => "record",
+            ClientMessage::Gripper(_) => "gripper",
         }
     }
 
@@ -197,6 +212,10 @@ impl ClientMessage {
                 rotation: o.rotation_axes,
             }),
             ClientMessage::Estop {} => Some(Event::Estop),
+            ClientMessage::Gripper(g) => Some(Event::Gripper {
+                arm: g.arm.clone(),
+                close: g.close,
+            }),
             ClientMessage::Command(_)
             | ClientMessage::Ping(_)
             | ClientMessage::Claim(_)
@@ -229,6 +248,13 @@ impl ClientMessage {
                     None => Ok(()),
                 }
             }
+            ClientMessage::Gripper(g) if g.arm.len() > 100 => Err(ProtocolError::new(
+                "bad_value",
+                format!(
+                    "`arm` is {} bytes long; a part id is at most 100",
+                    g.arm.len()
+                ),
+            )),
             ClientMessage::Select(s) if s.targets.len() > MAX_SELECT_TARGETS => {
                 Err(ProtocolError::new(
                     "bad_targets",

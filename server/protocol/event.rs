@@ -1,6 +1,7 @@
 //! `event`: one entry of the console's event log — mode and target changes, deadman, e-stop and
 //! reset, the watchdog, freezes and their reasons, limits starting and stopping to act, links
-//! going up and down, operator changes, strain warnings, recordings. Streamed to every client
+//! going up and down, operator changes, strain warnings, recordings, gripper commands and
+//! changes. Streamed to every client
 //! as it happens, kept for `GET /api/events`, and recorded.
 
 use schemars::JsonSchema;
@@ -55,6 +56,8 @@ pub enum EventKind {
     Strain,
     /// A recording started or stopped.
     Recording,
+    /// A gripper was commanded, changed state, or its link went up or down.
+    Gripper,
 }
 
 /// How much an event matters.

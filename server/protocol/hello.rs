@@ -230,6 +230,8 @@ pub struct ArmInfo {
     pub reach: Reach,
     /// Largest EE speed, m/s.
     pub max_speed: f64,
+    /// It has a gripper (the `gripper` message opens and closes it).
+    pub gripper: bool,
 }
 
 /// Where an arm is mounted: `{"base_from_mount": pose}` or `{"world_from_mount": pose}`.
@@ -276,6 +278,7 @@ impl SystemInfo {
                         },
                         reach: a.reach,
                         max_speed: a.max_speed,
+                        gripper: a.gripper,
                     }
                 }),
             })

@@ -5,6 +5,7 @@
 use super::client::InputSource;
 use crate::backend::Link;
 use crate::control::StrainLevel;
+use crate::control::gripper::GripperState;
 use crate::control::limits::LimitKind;
 use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
 use schemars::JsonSchema;
@@ -141,6 +142,35 @@ pub struct ArmState<'a> {
     pub stop_margin: Option<f64>,
     /// Its robot's link.
     pub link: &'a Link,
+    /// Its gripper (`null`: it has none).
+    pub gripper: Option<GripperView<'a>>,
+}
+
+/// An arm's gripper.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct GripperView<'a> {
+    /// The last command (`null`: none yet; nothing is sent before the operator's first).
+    pub commanded: Option<GripperCommand>,
+    /// What it is doing: what it reports, or for a gripper without a state topic
+    /// (`reported` false) what it was told.
+    pub state: GripperState,
+    /// It reports its state (the simulator, a rosbridge `state_topic`).
+    pub reported: bool,
+    /// It holds its share of the object: commanded closed, closed, link up. Every grasping
+    /// gripper must hold to enter a cooperative group.
+    pub holds: bool,
+    /// Its link (a rosbridge gripper's topics; "simulated").
+    pub link: Option<&'a Link>,
+}
+
+/// A gripper command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperCommand {
+    /// Open.
+    Open,
+    /// Close.
+    Close,
 }
 
 /// Where a strain figure comes from.
@@ -173,6 +203,9 @@ pub struct ObjectState {
     pub strain_measured: f64,
     /// The simulator's ground-truth strain, metres, when the grasp is simulated.
     pub strain_simulated: Option<f64>,
+    /// When the grasp is simulated: every simulated gripper of the grasp is closed on the
+    /// object (an open one drops it).
+    pub held_simulated: Option<bool>,
     /// The guard's verdict on the measured strain (thresholds in `hello.control.strain`).
     pub strain_level: StrainLevel,
     /// The grasping arms.
@@ -280,6 +313,8 @@ pub enum FreezeCode {
     Coasting,
     /// The measured strain guard.
     Strain,
+    /// A grasping gripper does not hold.
+    Gripper,
 }
 
 /// A freeze.

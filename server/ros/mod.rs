@@ -12,4 +12,4 @@ pub(crate) mod protocol;
 pub(crate) mod robot;
 
 pub use crate::config::{RobotParts, RosVersion, RosbridgeConfig};
-pub use robot::{RosArm, RosBase, RosPoses, RosRobot};
+pub use robot::{RosArm, RosBase, RosGripper, RosPoses, RosRobot};

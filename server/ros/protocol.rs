@@ -31,6 +31,12 @@ pub(crate) enum MsgType {
     PoseStamped,
     /// nav_msgs/Odometry: base odometry.
     Odometry,
+    /// std_msgs/Float64: a gripper's opening, metres (command or state).
+    Float64,
+    /// std_msgs/Bool: a gripper closed (true) or open (command or state).
+    Bool,
+    /// control_msgs/GripperCommand: a gripper's opening (`position`) and `max_effort`.
+    GripperCommand,
 }
 
 impl MsgType {
@@ -45,6 +51,12 @@ impl MsgType {
             (MsgType::PoseStamped, RosVersion::Ros2) => "geometry_msgs/msg/PoseStamped",
             (MsgType::Odometry, RosVersion::Ros1) => "nav_msgs/Odometry",
             (MsgType::Odometry, RosVersion::Ros2) => "nav_msgs/msg/Odometry",
+            (MsgType::Float64, RosVersion::Ros1) => "std_msgs/Float64",
+            (MsgType::Float64, RosVersion::Ros2) => "std_msgs/msg/Float64",
+            (MsgType::Bool, RosVersion::Ros1) => "std_msgs/Bool",
+            (MsgType::Bool, RosVersion::Ros2) => "std_msgs/msg/Bool",
+            (MsgType::GripperCommand, RosVersion::Ros1) => "control_msgs/GripperCommand",
+            (MsgType::GripperCommand, RosVersion::Ros2) => "control_msgs/msg/GripperCommand",
         }
     }
 }
@@ -393,6 +405,42 @@ pub(crate) fn parse_pose_stamped(msg: &Value) -> Result<PoseStampedMsg, MsgError
         pose: pose_of(&m.pose)?,
         frame_id: m.header.frame_id,
     })
+}
+
+/// `std_msgs/Float64` `{"data": v}`.
+pub(crate) fn float64(v: f64) -> Value {
+    json!({ "data": v })
+}
+
+/// `std_msgs/Bool` `{"data": b}`.
+pub(crate) fn bool_msg(b: bool) -> Value {
+    json!({ "data": b })
+}
+
+/// `control_msgs/GripperCommand` `{"position": opening, "max_effort": effort}`.
+pub(crate) fn gripper_command(position: f64, max_effort: f64) -> Value {
+    json!({ "position": position, "max_effort": max_effort })
+}
+
+#[derive(Deserialize)]
+struct DataIn<T> {
+    data: T,
+}
+
+/// Parses a std_msgs/Float64 (finite).
+pub(crate) fn parse_float64(msg: &Value) -> Result<f64, MsgError> {
+    let m: DataIn<f64> = shape(msg, "std_msgs/Float64")?;
+    if m.data.is_finite() {
+        Ok(m.data)
+    } else {
+        Err(MsgError::NotFinite("data"))
+    }
+}
+
+/// Parses a std_msgs/Bool.
+pub(crate) fn parse_bool(msg: &Value) -> Result<bool, MsgError> {
+    let m: DataIn<bool> = shape(msg, "std_msgs/Bool")?;
+    Ok(m.data)
 }
 
 /// A parsed nav_msgs/Odometry.

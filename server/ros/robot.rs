@@ -14,9 +14,10 @@
 
 use super::RobotParts;
 use super::connection::{Connection, KIND, Need, Spec};
-use crate::backend::{Clock, Detail, Link, Manipulator, MobileBase, Odometry, PoseSource};
+use crate::backend::{Clock, Detail, Gripper, Link, Manipulator, MobileBase, Odometry, PoseSource};
 use crate::config::RobotPlan;
 use crate::control::Stamped;
+use crate::control::gripper::GripperState;
 use crate::geometry::{BaseVelocity, Iso, pose_is_finite};
 use std::sync::Arc;
 use std::time::Duration;
@@ -29,6 +30,7 @@ pub struct RosRobot {
     parts: RobotParts,
     base_taken: bool,
     arm_taken: bool,
+    gripper_taken: bool,
 }
 
 impl RosRobot {
@@ -41,6 +43,7 @@ impl RosRobot {
             parts: plan.parts,
             base_taken: false,
             arm_taken: false,
+            gripper_taken: false,
         }
     }
 
@@ -70,6 +73,18 @@ impl RosRobot {
         Some(RosArm {
             conn: Arc::clone(&self.conn),
             warned: false,
+        })
+    }
+
+    /// The gripper half, once; `None` if the unit's arm has no gripper or it was taken already.
+    pub fn take_gripper(&mut self) -> Option<RosGripper> {
+        if self.conn.spec.gripper.is_none() || self.gripper_taken {
+            return None;
+        }
+        self.gripper_taken = true;
+        Some(RosGripper {
+            conn: Arc::clone(&self.conn),
+            commanded: None,
         })
     }
 
@@ -168,6 +183,46 @@ impl Manipulator for RosArm {
 impl Drop for RosArm {
     fn drop(&mut self) {
         self.conn.release_arm();
+    }
+}
+
+/// The gripper half of a [`RosRobot`]: its command on the gripper `topic` in the configured
+/// message type, its state from `state_topic` when it has one.
+#[derive(Debug)]
+pub struct RosGripper {
+    conn: Arc<Connection>,
+    commanded: Option<bool>,
+}
+
+impl Gripper for RosGripper {
+    fn command(&mut self, _now: f64, close: bool) {
+        self.commanded = Some(close);
+        self.conn.set_gripper(close);
+    }
+
+    /// Unknown without a state topic, or without a fresh state message in this session.
+    fn state(&self, now: f64) -> GripperState {
+        self.conn.gripper_state(now, self.commanded)
+    }
+
+    fn reports(&self) -> bool {
+        self.conn
+            .spec
+            .gripper
+            .as_ref()
+            .is_some_and(|g| g.state_topic.is_some())
+    }
+
+    /// Up when connected, the command topic has the configured type at the bridge and, with a
+    /// state topic, its state is fresh.
+    fn link(&self, now: f64) -> Link {
+        self.conn.link(Need::Gripper, now)
+    }
+}
+
+impl Drop for RosGripper {
+    fn drop(&mut self) {
+        self.conn.release_gripper();
     }
 }
 

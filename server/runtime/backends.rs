@@ -6,7 +6,7 @@
 //! cannot be opened.
 
 use super::control_loop::Backends;
-use crate::backend::{Clock, Manipulator, MobileBase, PoseSource, Steppable};
+use crate::backend::{Clock, Gripper, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::{BackendPlan, Drive, LocalisationPlan};
 use crate::natnet::NatNetPoses;
 use crate::ros::{RosPoses, RosRobot};
@@ -61,6 +61,19 @@ pub(super) fn start(
         };
         arms.push(arm);
     }
+    let mut grippers: Vec<Option<Box<dyn Gripper>>> = Vec::new();
+    for (i, drive) in plan.arms.iter().enumerate() {
+        let gripper: Option<Box<dyn Gripper>> = match drive {
+            Drive::Simulator => simulated()?
+                .gripper(i)
+                .map(|g| Box::new(g) as Box<dyn Gripper>),
+            Drive::Robot(r) => robots
+                .get_mut(*r)
+                .and_then(RosRobot::take_gripper)
+                .map(|g| Box::new(g) as Box<dyn Gripper>),
+        };
+        grippers.push(gripper);
+    }
     let poses: Box<dyn PoseSource> = match &plan.localisation {
         LocalisationPlan::Simulator => Box::new(simulated()?.mocap()),
         LocalisationPlan::Ros(per_base) => {
@@ -80,6 +93,7 @@ pub(super) fn start(
     Ok(Backends {
         bases,
         arms,
+        grippers,
         poses,
         steppers,
     })

@@ -191,6 +191,7 @@ fn ticks(
             mount_from_ee,
             base_links,
             arm_links,
+            gripper_links,
             truth,
         } = backends.tick(&mut controller, now, operator, events, &mut poses);
         if stop_now {
@@ -233,6 +234,7 @@ fn ticks(
             localisation: backends.poses.link(now),
             base_links,
             arm_links,
+            gripper_links,
             truth,
             operator: info,
             motion: motion.clone(),

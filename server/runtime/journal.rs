@@ -18,6 +18,7 @@
 use super::desk::Desk;
 use super::snapshot::{Snapshot, freeze_state};
 use crate::control::StrainLevel;
+use crate::control::gripper::GripperState;
 use crate::geometry::Iso;
 use crate::modes::{Mode, describe};
 use crate::protocol::ServerMessage;
@@ -354,6 +355,8 @@ struct Digest {
     localisation_up: bool,
     operator: Option<u64>,
     strain: StrainLevel,
+    /// Per arm with a gripper: (arm, commanded, shown state, link up).
+    grippers: Vec<(usize, Option<bool>, GripperState, bool)>,
 }
 
 impl Digest {
@@ -385,6 +388,15 @@ impl Digest {
                 .as_ref()
                 .map(|o| o.strain_level)
                 .unwrap_or_default(),
+            grippers: out
+                .grippers
+                .iter()
+                .enumerate()
+                .filter_map(|(i, g)| {
+                    let g = (*g)?;
+                    Some((i, g.commanded, g.shown_state(), g.feedback.link_ok))
+                })
+                .collect(),
         }
     }
 }
@@ -562,6 +574,50 @@ fn changes(system: &System, a: &Digest, b: &Digest, s: &Snapshot) -> Vec<Event> 
             ),
         };
         push(EventKind::Strain, level, vec![], text.into());
+    }
+    for (now, before) in b.grippers.iter().zip(&a.grippers) {
+        let (i, commanded, state, up) = *now;
+        let id = system.arms[i].id.clone();
+        if commanded != before.1 {
+            let word = if commanded == Some(true) {
+                "close"
+            } else {
+                "open"
+            };
+            push(
+                EventKind::Gripper,
+                EventLevel::Info,
+                vec![id.clone()],
+                format!("{id}: gripper commanded to {word}"),
+            );
+        }
+        if state != before.2 {
+            push(
+                EventKind::Gripper,
+                EventLevel::Info,
+                vec![id.clone()],
+                format!("{id}: gripper {}", state.word()),
+            );
+        }
+        if up != before.3 {
+            let detail = s
+                .gripper_links
+                .get(i)
+                .and_then(Option::as_ref)
+                .map(|l| l.detail.to_string())
+                .unwrap_or_default();
+            let (level, word) = if up {
+                (EventLevel::Info, "up")
+            } else {
+                (EventLevel::Error, "down")
+            };
+            push(
+                EventKind::Gripper,
+                level,
+                vec![id.clone()],
+                format!("{id}: gripper link {word}: {detail}"),
+            );
+        }
     }
     out
 }

@@ -192,7 +192,8 @@ impl Console {
         let limits = listener::Limits {
             max_connections: listener::connection_cap(plan.server.max_connections),
         };
-        let gamepad = crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock);
+        let gamepad =
+            crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock, snap_rx.clone());
         let registry = Arc::new(listener::Registry::default());
         let app = crate::web::app(
             &plan,
@@ -283,7 +284,8 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
         arms: vec![
             crate::control::ArmFeedback {
                 mount_from_ee: None,
-                link_ok: false
+                link_ok: false,
+                gripper: None,
             };
             n
         ],
@@ -296,6 +298,7 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
         mount_from_ee: vec![None; n],
         base_links: (0..m).map(|_| down()).collect(),
         arm_links: (0..n).map(|_| down()).collect(),
+        gripper_links: vec![None; n],
         odometry: vec![None; m],
         localisation: down(),
         truth: None,

@@ -10,8 +10,9 @@ use crate::control::{Freeze, TickOutput};
 use crate::geometry::{AxesFrame, Iso, position_of, quaternion_xyzw};
 use crate::modes::describe;
 use crate::protocol::state::{
-    ArmState, BaseState, Clients, EstopBy, FormationError, FreezeCode, FreezeState, LimitState,
-    ModeState, ObjectAxes, ObjectState, Pose, RecordState, Robot, Safety, State, StrainSource,
+    ArmState, BaseState, Clients, EstopBy, FormationError, FreezeCode, FreezeState, GripperCommand,
+    GripperView, LimitState, ModeState, ObjectAxes, ObjectState, Pose, RecordState, Robot, Safety,
+    State, StrainSource,
 };
 pub(crate) use crate::protocol::state::{LoopStats, MotionInfo, OperatorInfo};
 use crate::sets::ArmSet;
@@ -31,6 +32,8 @@ pub(crate) struct Snapshot {
     pub base_links: Vec<Link>,
     /// Per arm: robot link.
     pub arm_links: Vec<Link>,
+    /// Per arm: its gripper's link, if it has a gripper.
+    pub gripper_links: Vec<Option<Link>>,
     /// Per base: odometry, if the back end reports it.
     pub odometry: Vec<Option<Odometry>>,
     /// The localisation source's link.
@@ -103,6 +106,15 @@ pub(crate) fn freeze_state(system: &System, f: &Freeze) -> FreezeState {
                 system.arms[a].id,
                 system.arms[b].id,
                 strain * 1e3
+            ),
+        },
+        Freeze::Gripper(a, state) => FreezeState {
+            code: FreezeCode::Gripper,
+            parts: vec![system.arms[a].id.clone()],
+            message: format!(
+                "the gripper of {} is {}, not closed on the object: cooperative motion is frozen",
+                system.arms[a].id,
+                state.word()
             ),
         },
         Freeze::DegenerateGrasp(a, b) => FreezeState {
@@ -180,6 +192,19 @@ impl Snapshot {
                             .map(|t| system.arms[i].reach.margin(&t.translation.vector)),
                         stop_margin: out.stop_margins[i],
                         link: &self.arm_links[i],
+                        gripper: out.grippers.get(i).copied().flatten().map(|g| GripperView {
+                            commanded: g.commanded.map(|c| {
+                                if c {
+                                    GripperCommand::Close
+                                } else {
+                                    GripperCommand::Open
+                                }
+                            }),
+                            state: g.shown_state(),
+                            reported: g.feedback.reports,
+                            holds: g.holds(),
+                            link: self.gripper_links.get(i).and_then(Option::as_ref),
+                        }),
                     }
                 }),
             })
@@ -199,6 +224,7 @@ impl Snapshot {
                 },
                 strain_measured: o.strain,
                 strain_simulated: truth.map(|t| t.strain),
+                held_simulated: truth.map(|t| t.held),
                 strain_level: o.strain_level,
                 grasp: arms_of(o.grasp),
             }

@@ -21,18 +21,21 @@
 
 mod arm;
 mod base;
+mod gripper;
 mod mocap;
 
 pub(crate) use arm::SimArmState;
 pub(crate) use base::SimBaseState;
 
-use crate::backend::{Backends, Link, Manipulator, MobileBase, PoseSource, Steppable};
+use crate::backend::{Backends, Gripper, Link, Manipulator, MobileBase, PoseSource, Steppable};
 use crate::config::SimPlan;
 use crate::control::Stamped;
+use crate::control::gripper::GripperState;
 use crate::control::object::{object_frame, pairwise};
 use crate::geometry::{BaseVelocity, Iso};
 use crate::sets::ArmSet;
 use crate::system::System;
+use gripper::SimGripperState;
 use mocap::MocapModel;
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -52,6 +55,7 @@ pub struct SimWorld {
     steps: u64,
     bases: Vec<SimBaseState>,
     arms: Vec<SimArmState>,
+    grippers: Vec<Option<SimGripperState>>,
     mocap: MocapModel,
     grasp: Option<(ArmSet, Vec<f64>)>,
     object: Option<ObjectTruth>,
@@ -69,6 +73,11 @@ impl SimWorld {
             .map(|(b, setup)| SimBaseState::new(b, setup, &mut rng))
             .collect();
         let arms = plan.arms.iter().map(SimArmState::new).collect();
+        let grippers = plan
+            .arms
+            .iter()
+            .map(|a| a.gripper.as_ref().map(SimGripperState::new))
+            .collect();
         let mocap = MocapModel::new(&plan.mocap, system.m());
         SimWorld {
             system,
@@ -76,6 +85,7 @@ impl SimWorld {
             steps: 0,
             bases,
             arms,
+            grippers,
             mocap,
             grasp: None,
             object: None,
@@ -101,6 +111,9 @@ impl SimWorld {
             }
             for (i, a) in self.arms.iter_mut().enumerate() {
                 a.step(self.time, SIM_STEP, &self.system.arms[i]);
+            }
+            for g in self.grippers.iter_mut().flatten() {
+                g.step(SIM_STEP);
             }
             let truth: Vec<Iso> = self
                 .bases
@@ -193,11 +206,20 @@ impl SimWorld {
             .object
             .as_ref()
             .map_or(strain, |o| o.max_strain.max(strain));
+        // The object is held only while every gripper of the grasp is closed on it.
+        let held = grasp.iter().all(|a| {
+            self.grippers
+                .get(a)
+                .copied()
+                .flatten()
+                .is_none_or(|g| g.closed())
+        });
         self.object = Some(ObjectTruth {
             grasp,
             world_from_object,
             strain,
             max_strain,
+            held,
         });
     }
 }
@@ -245,6 +267,15 @@ impl SharedWorld {
     }
 
     /// The stepper the control loop advances.
+    /// The gripper of arm `i`, if it has one.
+    pub fn gripper(&self, i: usize) -> Option<SimGripper> {
+        self.lock().grippers.get(i).copied().flatten()?;
+        Some(SimGripper {
+            world: self.clone(),
+            index: i,
+        })
+    }
+
     pub fn stepper(&self) -> SimStepper {
         SimStepper {
             world: self.clone(),
@@ -264,6 +295,9 @@ impl SharedWorld {
                 .collect(),
             arms: (0..n)
                 .map(|i| Box::new(self.arm(i)) as Box<dyn Manipulator>)
+                .collect(),
+            grippers: (0..n)
+                .map(|i| self.gripper(i).map(|g| Box::new(g) as Box<dyn Gripper>))
                 .collect(),
             poses: Box::new(self.mocap()),
             steppers: vec![Box::new(self.stepper())],
@@ -330,6 +364,33 @@ impl Manipulator for SimArm {
 }
 
 /// Simulated motion capture (implements [`PoseSource`]).
+/// A simulated arm's gripper.
+#[derive(Debug)]
+pub struct SimGripper {
+    world: SharedWorld,
+    index: usize,
+}
+
+impl Gripper for SimGripper {
+    fn command(&mut self, _now: f64, close: bool) {
+        if let Some(g) = self.world.lock().grippers[self.index].as_mut() {
+            g.command(close);
+        }
+    }
+
+    fn state(&self, _now: f64) -> GripperState {
+        self.world.lock().grippers[self.index].map_or(GripperState::Unknown, |g| g.state())
+    }
+
+    fn reports(&self) -> bool {
+        true
+    }
+
+    fn link(&self, _now: f64) -> Link {
+        Link::up("sim", "simulated")
+    }
+}
+
 #[derive(Debug)]
 pub struct SimMocap {
     world: SharedWorld,

@@ -2,11 +2,12 @@
 //! latest commands, reads the shared state and shuts the task down (also when dropped).
 
 use super::command::Cmd;
-use super::state::lock;
+use super::state::{GripperReading, lock};
 use super::task::Task;
-use super::{Need, Spec, State};
+use super::{Need, Phase, Spec, State};
 use crate::backend::{Clock, Link, Odometry};
 use crate::control::Stamped;
+use crate::control::gripper::GripperState;
 use crate::geometry::{BaseVelocity, Iso};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -23,6 +24,7 @@ pub(crate) struct Connection {
     state: Arc<Mutex<State>>,
     base_tx: watch::Sender<Option<Cmd<BaseVelocity>>>,
     arm_tx: watch::Sender<Option<Cmd<Iso>>>,
+    gripper_tx: watch::Sender<Option<Cmd<bool>>>,
     shutdown_tx: watch::Sender<bool>,
     done_rx: Mutex<mpsc::Receiver<()>>,
 }
@@ -34,6 +36,7 @@ impl Connection {
         let state = Arc::new(Mutex::new(State::default()));
         let (base_tx, base_rx) = watch::channel(None);
         let (arm_tx, arm_rx) = watch::channel(None);
+        let (gripper_tx, gripper_rx) = watch::channel(None);
         let (shutdown_tx, shutdown_rx) = watch::channel(false);
         let (done_tx, done_rx) = mpsc::channel();
         let task = Task {
@@ -42,6 +45,7 @@ impl Connection {
             state: Arc::clone(&state),
             base_rx,
             arm_rx,
+            gripper_rx,
             shutdown_rx,
             _done: done_tx,
         };
@@ -52,6 +56,7 @@ impl Connection {
             state,
             base_tx,
             arm_tx,
+            gripper_tx,
             shutdown_tx,
             done_rx: Mutex::new(done_rx),
         }
@@ -80,6 +85,63 @@ impl Connection {
             stamp: self.clock.now(),
             closing: false,
         }));
+    }
+
+    /// Hands the gripper's command (true = close) to the task: a change wakes it and goes out
+    /// at once; the same command is republished at the publish rate.
+    pub(crate) fn set_gripper(&self, close: bool) {
+        let cmd = Cmd {
+            value: close,
+            stamp: self.clock.now(),
+            closing: false,
+        };
+        self.gripper_tx.send_if_modified(|slot| {
+            let edge = slot.is_none_or(|old| old.value != close);
+            *slot = Some(cmd);
+            edge
+        });
+    }
+
+    /// The gripper half is gone: publish no more gripper commands (it stays as it is).
+    pub(crate) fn release_gripper(&self) {
+        self.gripper_tx.send_modify(|slot| {
+            if let Some(cmd) = slot {
+                cmd.closing = true;
+            }
+        });
+    }
+
+    /// What the gripper's state topic says at `now` (read with the last command, true =
+    /// close): unknown without a fresh message of this session.
+    pub(crate) fn gripper_state(&self, now: f64, commanded: Option<bool>) -> GripperState {
+        let Some(g) = &self.spec.gripper else {
+            return GripperState::Unknown;
+        };
+        let state = lock(&self.state);
+        let Phase::Connected { since } = state.phase else {
+            return GripperState::Unknown;
+        };
+        let fresh = state
+            .gripper
+            .received
+            .is_some_and(|t| t >= since && now - t <= self.spec.feedback_timeout_s);
+        match state.gripper.latest.filter(|_| fresh) {
+            None => GripperState::Unknown,
+            Some(GripperReading::Closed(closed)) => GripperState::of_report(closed, commanded),
+            Some(GripperReading::Opening(v)) => {
+                if v <= g.closed_below_m {
+                    GripperState::of_report(true, commanded)
+                } else if v >= g.open_above_m {
+                    GripperState::of_report(false, commanded)
+                } else {
+                    match commanded {
+                        Some(true) => GripperState::Closing,
+                        Some(false) => GripperState::Opening,
+                        None => GripperState::Unknown,
+                    }
+                }
+            }
+        }
     }
 
     /// The base half is gone: send one zero Twist and publish no more base commands.

@@ -3,9 +3,10 @@
 
 use super::Feed;
 use super::spec::TopicId;
-use super::state::{TopicStatus, lock};
+use super::state::{GripperReading, TopicStatus, lock};
 use super::task::Task;
 use crate::backend::Odometry;
+use crate::config::GripperStateType;
 use crate::control::Stamped;
 use crate::geometry::Iso;
 use crate::ros::protocol::{self, Incoming};
@@ -159,7 +160,7 @@ impl Task {
 
     fn on_publish(&self, topic: &str, msg: &Value, now: f64) {
         let spec = &self.spec;
-        let feed = [Feed::EePose, Feed::Odometry, Feed::Pose]
+        let feed = Feed::ALL
             .into_iter()
             .find(|f| spec.topic(*f) == Some(topic));
         let Some(feed) = feed else {
@@ -173,6 +174,20 @@ impl Task {
             Feed::Pose => {
                 let parsed = protocol::parse_pose_stamped(msg).map_err(|e| e.to_string());
                 state.pose.update(parsed, now, |m| stamped(m.pose))
+            }
+            Feed::Gripper => {
+                let bool_state = spec
+                    .gripper
+                    .as_ref()
+                    .is_some_and(|g| g.state_type == GripperStateType::Bool);
+                let parsed = if bool_state {
+                    protocol::parse_bool(msg).map(GripperReading::Closed)
+                } else {
+                    protocol::parse_float64(msg).map(GripperReading::Opening)
+                };
+                state
+                    .gripper
+                    .update(parsed.map_err(|e| e.to_string()), now, |r| r)
             }
             Feed::Odometry => {
                 let parsed = protocol::parse_odometry(msg).map_err(|e| e.to_string());

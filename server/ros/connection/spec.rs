@@ -3,7 +3,9 @@
 //! ops a session sends: advertise and subscribe, the rosapi type queries, publish, unsubscribe
 //! and unadvertise.
 
-use crate::config::{CmdVelType, OdometryAnchor, RobotPlan};
+use crate::config::{
+    CmdVelType, GripperMsgType, GripperPlan, GripperStateType, OdometryAnchor, RobotPlan,
+};
 use crate::geometry::{BaseVelocity, Iso};
 use crate::ros::RosVersion;
 use crate::ros::protocol::{self, MsgType, RosTime};
@@ -45,6 +47,8 @@ pub(crate) struct Spec {
     pub pose_topic: Option<String>,
     /// With odometry localisation: how the odometry is anchored to the world.
     pub odometry_anchor: Option<OdometryAnchor>,
+    /// The arm's gripper, when it has one.
+    pub gripper: Option<GripperPlan>,
     /// `frame_id` of EE targets and expected of EE feedback.
     pub mount_frame: String,
     /// Feedback older than this marks the link down, seconds.
@@ -73,18 +77,18 @@ pub(crate) struct LinkTexts {
     /// "connected to URL".
     pub connected: Arc<str>,
     /// Per feed (indexed by [`Feed::index`]): "connected to URL, waiting for FEED on TOPIC".
-    pub waiting: [Option<Arc<str>>; 3],
+    pub waiting: [Option<Arc<str>>; Feed::COUNT],
     /// Per feed: "no FEED on TOPIC for ".
-    pub missing: [Option<Arc<str>>; 3],
+    pub missing: [Option<Arc<str>>; Feed::COUNT],
     /// Per topic (indexed by [`TopicId::index`]): "connected to URL, asking rosapi the type of
     /// TOPIC".
-    pub checking: [Option<Arc<str>>; 5],
+    pub checking: [Option<Arc<str>>; TopicId::COUNT],
 }
 
 impl LinkTexts {
     /// The texts of unit `unit` on bridge `url`, with the name of each topic it uses
     /// (indexed by [`TopicId::index`]).
-    fn new(unit: &str, url: &str, topics: [Option<&str>; 5]) -> LinkTexts {
+    fn new(unit: &str, url: &str, topics: [Option<&str>; TopicId::COUNT]) -> LinkTexts {
         let connected = format!("connected to {url}");
         let per_feed = |make: &dyn Fn(Feed, &str) -> String| {
             Feed::ALL.map(|f| topics[TopicId::Feed(f).index()].map(|t| Arc::from(make(f, t))))
@@ -108,12 +112,15 @@ impl Spec {
         let (unit_id, parts, config) = (&plan.unit_id, plan.parts, &plan.rosbridge);
         let period = 1.0 / plan.publish_rate_hz;
         let ee_pose_topic = config.ee_pose_topic.clone().filter(|_| parts.arm);
+        let gripper = plan.gripper.clone().filter(|_| parts.arm);
         let topics = [
             config.cmd_vel_topic.as_deref().filter(|_| parts.base),
             config.ee_target_topic.as_deref().filter(|_| parts.arm),
+            gripper.as_ref().map(|g| g.topic.as_str()),
             ee_pose_topic.as_deref(),
             config.odom_topic.as_deref(),
             config.pose_topic.as_deref(),
+            gripper.as_ref().and_then(|g| g.state_topic.as_deref()),
         ];
         Spec {
             texts: LinkTexts::new(unit_id, &config.url, topics),
@@ -129,6 +136,7 @@ impl Spec {
             odom_topic: config.odom_topic.clone(),
             pose_topic: config.pose_topic.clone(),
             odometry_anchor: plan.odometry_anchor.filter(|_| parts.base),
+            gripper,
             mount_frame: plan.mount_frame.clone(),
             feedback_timeout_s: config.feedback_timeout_s,
             throttle_ms: config.throttle_ms,
@@ -144,6 +152,7 @@ impl Spec {
             Feed::EePose => self.ee_pose_topic.as_deref(),
             Feed::Odometry => self.odom_topic.as_deref(),
             Feed::Pose => self.pose_topic.as_deref(),
+            Feed::Gripper => self.gripper.as_ref()?.state_topic.as_deref(),
         }
     }
 
@@ -152,6 +161,7 @@ impl Spec {
         match id {
             TopicId::CmdVel => self.cmd_vel_topic.as_deref(),
             TopicId::EeTarget => self.ee_target_topic.as_deref(),
+            TopicId::Gripper => self.gripper.as_ref().map(|g| g.topic.as_str()),
             TopicId::Feed(f) => self.topic(f),
         }
     }
@@ -164,6 +174,15 @@ impl Spec {
                 CmdVelType::TwistStamped => MsgType::TwistStamped,
             },
             TopicId::EeTarget => MsgType::PoseStamped,
+            TopicId::Gripper => match self.gripper.as_ref().map(|g| g.msg_type) {
+                Some(GripperMsgType::Bool) => MsgType::Bool,
+                Some(GripperMsgType::GripperCommand) => MsgType::GripperCommand,
+                Some(GripperMsgType::Float64) | None => MsgType::Float64,
+            },
+            TopicId::Feed(Feed::Gripper) => match self.gripper.as_ref().map(|g| g.state_type) {
+                Some(GripperStateType::Bool) => MsgType::Bool,
+                Some(GripperStateType::Float64) | None => MsgType::Float64,
+            },
             TopicId::Feed(f) => f.msg_type(),
         };
         ty.name(self.version)
@@ -199,7 +218,7 @@ impl Spec {
         let t = self.topic_name(id)?;
         let ty = self.topic_type(id);
         Some(match id {
-            TopicId::CmdVel | TopicId::EeTarget => {
+            TopicId::CmdVel | TopicId::EeTarget | TopicId::Gripper => {
                 protocol::advertise(&self.id("advertise", t), t, ty)
             }
             TopicId::Feed(_) => protocol::subscribe(
@@ -216,7 +235,7 @@ impl Spec {
     pub(super) fn withdraw_op(&self, id: TopicId) -> Option<Value> {
         let t = self.topic_name(id)?;
         Some(match id {
-            TopicId::CmdVel | TopicId::EeTarget => {
+            TopicId::CmdVel | TopicId::EeTarget | TopicId::Gripper => {
                 protocol::unadvertise(&self.id("advertise", t), t)
             }
             TopicId::Feed(_) => protocol::unsubscribe(&self.id("subscribe", t), t),
@@ -269,35 +288,59 @@ impl Spec {
         );
         Some(protocol::publish(&self.id("publish", t), t, msg))
     }
+
+    /// The gripper command (true = close) as the configured message, when there is a gripper.
+    pub(super) fn gripper_op(&self, close: bool) -> Option<Value> {
+        let g = self.gripper.as_ref()?;
+        let opening = if close { g.closed_m } else { g.open_m };
+        let msg = match g.msg_type {
+            GripperMsgType::Float64 => protocol::float64(opening),
+            GripperMsgType::Bool => protocol::bool_msg(close),
+            GripperMsgType::GripperCommand => protocol::gripper_command(opening, g.max_effort),
+        };
+        Some(protocol::publish(
+            &self.id("publish", &g.topic),
+            &g.topic,
+            msg,
+        ))
+    }
 }
 
-/// A topic a connection uses: one of its two command topics or a feedback stream.
+/// A topic a connection uses: one of its command topics or a feedback stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum TopicId {
     /// The base's velocity commands (advertised).
     CmdVel,
     /// The arm's EE targets (advertised).
     EeTarget,
+    /// The gripper's commands (advertised).
+    Gripper,
     /// A feedback stream (subscribed).
     Feed(Feed),
 }
 
 impl TopicId {
     /// Every topic, in [`TopicId::index`] order: advertised first, then subscribed.
-    pub(super) const ALL: [TopicId; 5] = [
+    pub(super) const ALL: [TopicId; TopicId::COUNT] = [
         TopicId::CmdVel,
         TopicId::EeTarget,
+        TopicId::Gripper,
         TopicId::Feed(Feed::EePose),
         TopicId::Feed(Feed::Odometry),
         TopicId::Feed(Feed::Pose),
+        TopicId::Feed(Feed::Gripper),
     ];
+
+    /// How many topics there are.
+    pub(crate) const COUNT: usize = 7;
 
     /// Position in [`TopicId::ALL`].
     pub(super) fn index(self) -> usize {
         match self {
             TopicId::CmdVel => 0,
             TopicId::EeTarget => 1,
-            TopicId::Feed(f) => 2 + f.index(),
+            TopicId::Gripper => 2,
+            TopicId::Feed(f) => 3 + f.index(),
         }
     }
 
@@ -316,11 +359,17 @@ pub(crate) enum Feed {
     Odometry,
     /// The base's world-frame localisation.
     Pose,
+    /// The gripper's state.
+    Gripper,
 }
 
 impl Feed {
     /// Every feed, in [`Feed::index`] order.
-    pub(super) const ALL: [Feed; 3] = [Feed::EePose, Feed::Odometry, Feed::Pose];
+    pub(super) const ALL: [Feed; Feed::COUNT] =
+        [Feed::EePose, Feed::Odometry, Feed::Pose, Feed::Gripper];
+
+    /// How many feeds there are.
+    pub(crate) const COUNT: usize = 4;
 
     /// Position in [`Feed::ALL`].
     pub(super) fn index(self) -> usize {
@@ -328,6 +377,7 @@ impl Feed {
             Feed::EePose => 0,
             Feed::Odometry => 1,
             Feed::Pose => 2,
+            Feed::Gripper => 3,
         }
     }
 
@@ -336,6 +386,7 @@ impl Feed {
             Feed::EePose => "EE pose",
             Feed::Odometry => "odometry",
             Feed::Pose => "pose",
+            Feed::Gripper => "gripper state",
         }
     }
 
@@ -343,6 +394,8 @@ impl Feed {
         match self {
             Feed::Odometry => MsgType::Odometry,
             Feed::EePose | Feed::Pose => MsgType::PoseStamped,
+            // The spec decides (its `state_type`); see `Spec::topic_type`.
+            Feed::Gripper => MsgType::Float64,
         }
     }
 }

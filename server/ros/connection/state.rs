@@ -144,11 +144,13 @@ pub(crate) struct State {
     pub odom: FeedState<Odometry>,
     /// Localisation (`world_from_body`).
     pub pose: FeedState<Stamped>,
+    /// The gripper's state topic.
+    pub gripper: FeedState<GripperReading>,
     /// Controller time and text of the latest error or warning from the bridge in this session
     /// (a status op, an undecodable frame).
     pub bridge_status: Option<(f64, Arc<str>)>,
     /// Per topic ([`TopicId::index`]): what the bridge said of it in this session.
-    pub topics: [TopicState; 5],
+    pub topics: [TopicState; TopicId::COUNT],
     /// Why topic types could not be verified in this session, when they could not.
     pub types_unverified: Option<Arc<str>>,
     /// Odometry localisation: `world_from_odom`, fixed by the first odometry message (kept
@@ -165,6 +167,7 @@ impl Default for State {
             ee: FeedState::default(),
             odom: FeedState::default(),
             pose: FeedState::default(),
+            gripper: FeedState::default(),
             bridge_status: None,
             topics: Default::default(),
             types_unverified: None,
@@ -185,6 +188,17 @@ pub(crate) enum Need {
     Arm,
     /// Localisation: the pose topic, or the odometry when the base is localised by it.
     Localisation,
+    /// The gripper: its command topic, and its state topic when it has one.
+    Gripper,
+}
+
+/// What a gripper's state topic said.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum GripperReading {
+    /// std_msgs/Float64: the opening, metres.
+    Opening(f64),
+    /// std_msgs/Bool: closed (true) or open.
+    Closed(bool),
 }
 
 impl State {
@@ -198,6 +212,7 @@ impl State {
             Feed::EePose => (self.ee.received, self.ee.last_rejection.as_ref()),
             Feed::Odometry => (self.odom.received, self.odom.last_rejection.as_ref()),
             Feed::Pose => (self.pose.received, self.pose.last_rejection.as_ref()),
+            Feed::Gripper => (self.gripper.received, self.gripper.last_rejection.as_ref()),
         }
     }
 
@@ -236,6 +251,7 @@ impl State {
             ),
             Need::Arm => (Some(TopicId::EeTarget), Some(Feed::EePose)),
             Need::Localisation => (None, Some(spec.localisation_feed())),
+            Need::Gripper => (Some(TopicId::Gripper), Some(Feed::Gripper)),
         };
         let feed = feed.filter(|f| spec.topic(*f).is_some());
         let used = [commands, feed.map(TopicId::Feed)];
@@ -281,7 +297,8 @@ impl State {
         if received.is_some() && age <= spec.feedback_timeout_s {
             return up();
         }
-        let prepared = |t: &[Option<Arc<str>>; 3]| t[feed.index()].clone().unwrap_or_default();
+        let prepared =
+            |t: &[Option<Arc<str>>; Feed::COUNT]| t[feed.index()].clone().unwrap_or_default();
         let mut detail = if received.is_none() && age <= spec.feedback_timeout_s {
             Detail::new().shared(&prepared(&texts.waiting))
         } else {

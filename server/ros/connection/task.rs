@@ -46,6 +46,7 @@ pub(super) struct Task {
     pub(super) state: Arc<Mutex<State>>,
     pub(super) base_rx: watch::Receiver<Option<Cmd<BaseVelocity>>>,
     pub(super) arm_rx: watch::Receiver<Option<Cmd<Iso>>>,
+    pub(super) gripper_rx: watch::Receiver<Option<Cmd<bool>>>,
     pub(super) shutdown_rx: watch::Receiver<bool>,
     /// Dropped when the task ends, which
     /// [`Connection::close`](super::Connection::close) waits for.
@@ -176,8 +177,10 @@ impl Task {
         let mut heard = since;
         let mut base_outlet = Outlet::default();
         let mut arm_outlet = Outlet::default();
+        let mut gripper_outlet = Outlet::default();
         // Commands set before this session are never sent: the first change counts from here.
         self.base_rx.mark_unchanged();
+        self.gripper_rx.mark_unchanged();
         loop {
             tokio::select! {
                 _ = shutdown_requested(&mut self.shutdown_rx) => return End::Shutdown,
@@ -196,6 +199,19 @@ impl Task {
                         return End::Lost(e);
                     }
                 }
+                changed = self.gripper_rx.changed() => {
+                    if changed.is_err() {
+                        return End::Shutdown;
+                    }
+                    // A new gripper command: out at once.
+                    let gripper = *self.gripper_rx.borrow_and_update();
+                    let now = self.clock.now();
+                    if let Some(op) = self.gripper_due(gripper, since, now, &mut gripper_outlet)
+                        && let Err(e) = send_op(sink, &op).await
+                    {
+                        return End::Lost(e);
+                    }
+                }
                 _ = publish.tick() => {
                     let now = self.clock.now();
                     let stale = self.spec.stale_s;
@@ -205,7 +221,9 @@ impl Task {
                     let target = due(arm, since, now, stale, None, &mut arm_outlet)
                         .filter(|_| self.usable(TopicId::EeTarget))
                         .and_then(|p| self.spec.target_op(&p));
-                    for op in [twist, target].into_iter().flatten() {
+                    let gripper = *self.gripper_rx.borrow();
+                    let gripper = self.gripper_due(gripper, since, now, &mut gripper_outlet);
+                    for op in [twist, target, gripper].into_iter().flatten() {
                         if let Err(e) = send_op(sink, &op).await {
                             return End::Lost(e);
                         }
@@ -260,6 +278,20 @@ impl Task {
         due(slot, since, now, self.spec.stale_s, stop, outlet)
             .filter(|_| self.usable(TopicId::CmdVel))
             .and_then(|v| self.spec.twist_op(v))
+    }
+
+    /// The gripper command due now, if any (nothing while its topic has failed; a stale or
+    /// released command is not repeated, and the gripper stays as it is).
+    fn gripper_due(
+        &self,
+        slot: Option<Cmd<bool>>,
+        since: f64,
+        now: f64,
+        outlet: &mut Outlet,
+    ) -> Option<Value> {
+        due(slot, since, now, self.spec.stale_s, None, outlet)
+            .filter(|_| self.usable(TopicId::Gripper))
+            .and_then(|close| self.spec.gripper_op(close))
     }
 
     /// Whether commands on topic `id` can arrive (it has not failed).
