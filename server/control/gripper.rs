@@ -5,9 +5,10 @@
 //! The rule (README, "Grippers"): entering a cooperative group needs every gripper of the
 //! grasp set holding; opening a gripper that holds the held object in a cooperative group is
 //! refused; a grasping gripper that stops holding in a cooperative group freezes cooperative
-//! motion. A gripper holds when it was commanded closed, its link is up, and it reports closed
-//! — or, when it reports nothing at all (a rosbridge gripper without a state topic), the
-//! command alone is taken for it. Pure: no I/O, no clock.
+//! motion. A gripper holds when its link is up, it was not commanded open, and it reports
+//! closed (a gripper that starts closed holds before any command) — or, when it reports
+//! nothing at all (a rosbridge gripper without a state topic), when it was commanded closed.
+//! Pure: no I/O, no clock.
 
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -77,14 +78,15 @@ pub struct GripperStatus {
 }
 
 impl GripperStatus {
-    /// Whether it holds its share of the object (see the module documentation).
+    /// Whether it holds its share of the object: link up, not commanded open, and reported
+    /// closed — or, reporting nothing, commanded closed.
     pub fn holds(&self) -> bool {
         let f = &self.feedback;
-        self.commanded == Some(true)
+        self.commanded != Some(false)
             && f.link_ok
             && match f.state {
                 GripperState::Closed => true,
-                GripperState::Unknown => !f.reports,
+                GripperState::Unknown => !f.reports && self.commanded == Some(true),
                 _ => false,
             }
     }
@@ -148,14 +150,21 @@ mod tests {
     }
 
     #[test]
-    fn holds_only_when_commanded_closed_and_closed() {
+    fn holds_only_when_closed_and_not_commanded_open() {
         use GripperState::*;
         assert!(status(Some(true), Closed, true).holds());
         for s in [Open, Closing, Opening, Unknown] {
             assert!(!status(Some(true), s, true).holds(), "{s:?}");
         }
         assert!(!status(Some(false), Closed, true).holds(), "commanded open");
-        assert!(!status(None, Closed, true).holds(), "never commanded");
+        assert!(
+            status(None, Closed, true).holds(),
+            "closed from the start: it holds"
+        );
+        assert!(
+            !status(None, Unknown, false).holds(),
+            "silent and never commanded"
+        );
         // Without feedback the command is taken for the state, but only while the link is up.
         let silent = status(Some(true), Unknown, false);
         assert!(silent.holds());

@@ -156,7 +156,8 @@ pub struct GripperView<'a> {
     pub state: GripperState,
     /// It reports its state (the simulator, a rosbridge `state_topic`).
     pub reported: bool,
-    /// It holds its share of the object: commanded closed, closed, link up. Every grasping
+    /// It holds its share of the object: reported closed (or, not reporting, commanded
+    /// closed), not commanded open, link up. Every grasping
     /// gripper must hold to enter a cooperative group.
     pub holds: bool,
     /// Its link (a rosbridge gripper's topics; "simulated").
