@@ -732,22 +732,7 @@ fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
 }
 
 fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
-    format!(
-        r#"
-[[unit]]
-id = "{id}"
-[unit.arm]
-world_from_mount = {{ p = [0, {y}, 0] }}
-reach = {{ max_radius = 0.9 }}
-[unit.rosbridge]
-url = "{}"
-ros_version = 2
-ee_target_topic = "/{id}/ee_target"
-ee_pose_topic = "/{id}/ee_pose"
-feedback_timeout_s = 0.5
-"#,
-        peer.url()
-    )
+    common::rosbridge::arm_unit(id, y, peer, "")
 }
 
 #[test]

@@ -463,3 +463,80 @@ reconnect_max_s = 1
         );
     }
 }
+
+#[test]
+fn gripper_sections_are_checked_for_their_back_end() {
+    // A simulated arm takes the simulator's keys only; the error names file, line and key.
+    let sim = TWO_FIXED.replacen(
+        "reach = { max_radius = 0.8 }\n",
+        "reach = { max_radius = 0.8 }\n[unit.arm.gripper]\nclose_time_s = 0\ntopic = \"/g\"\n",
+        1,
+    );
+    let e = refusal(&sim);
+    assert!(
+        e.contains("t.toml:8: unit `left`: arm.gripper.close_time_s"),
+        "{e}"
+    );
+    assert!(
+        e.contains("t.toml:9: unit `left`: arm.gripper.topic") && e.contains("rosbridge"),
+        "{e}"
+    );
+    let ok = TWO_FIXED.replacen(
+        "reach = { max_radius = 0.8 }\n",
+        "reach = { max_radius = 0.8 }\n[unit.arm.gripper]\nstart_closed = true\n",
+        1,
+    );
+    let plan = from_text(&ok, Path::new("t.toml")).expect("valid");
+    assert!(plan.system.arms[0].gripper && !plan.system.arms[1].gripper);
+    let sim = plan.backends.simulator.expect("simulated");
+    assert_eq!(
+        sim.arms[0].gripper,
+        Some(SimGripperSetup {
+            close_time_s: 0.5,
+            start_closed: true
+        })
+    );
+
+    // A rosbridge arm needs a topic; its keys are checked against each other.
+    let ros = |gripper: &str| {
+        format!(
+            "[[unit]]\nid = \"a\"\n[unit.arm]\nworld_from_mount = {{ p = [0, 0.5, 0] }}\n\
+             reach = {{ max_radius = 0.8 }}\n[unit.arm.gripper]\n{gripper}\n\
+             [unit.rosbridge]\nurl = \"ws://h:9090\"\nros_version = 2\n\
+             ee_target_topic = \"/t\"\nee_pose_topic = \"/p\"\n\
+             [localisation]\nsource = \"ros\"\n{}",
+            &TWO_FIXED[TWO_FIXED.find("[[unit]]\nid = \"right\"").unwrap_or(0)..]
+        )
+    };
+    let e = refusal(&ros("close_time_s = 1"));
+    assert!(
+        e.contains("arm.gripper.topic") && e.contains("required"),
+        "{e}"
+    );
+    assert!(
+        e.contains("arm.gripper.close_time_s") && e.contains("simulated"),
+        "{e}"
+    );
+    let e = refusal(&ros("topic = \"/p\"\ntype = \"bool\"\nmax_effort = 3"));
+    assert!(e.contains("is also rosbridge `ee_pose_topic`"), "{e}");
+    assert!(e.contains("arm.gripper.max_effort"), "{e}");
+    let e = refusal(&ros("topic = \"/g\"\nopen_m = 0.01\nclosed_m = 0.02"));
+    assert!(
+        e.contains("arm.gripper.open_m") && e.contains("greater than closed_m"),
+        "{e}"
+    );
+    let e = refusal(&ros("topic = \"/g\"\nstate_type = \"bool\""));
+    assert!(
+        e.contains("arm.gripper.state_type") && e.contains("state_topic"),
+        "{e}"
+    );
+    let plan = from_text(
+        &ros("topic = \"/g\"\ntype = \"gripper_command\"\nstate_topic = \"/s\""),
+        Path::new("t.toml"),
+    )
+    .expect("valid");
+    let g = plan.backends.robots[0].gripper.clone().expect("gripper");
+    assert_eq!((g.open_m, g.closed_m, g.max_effort), (0.08, 0.0, 20.0));
+    assert_eq!(g.state_type, GripperStateType::Float64);
+    assert!((g.closed_below_m - 0.008).abs() < 1e-12 && (g.open_above_m - 0.072).abs() < 1e-12);
+}

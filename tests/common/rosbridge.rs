@@ -42,12 +42,18 @@ impl Flavour {
                 "geometry_msgs/TwistStamped",
                 "geometry_msgs/PoseStamped",
                 "nav_msgs/Odometry",
+                "std_msgs/Float64",
+                "std_msgs/Bool",
+                "control_msgs/GripperCommand",
             ],
             Flavour::Ros2 => &[
                 "geometry_msgs/msg/Twist",
                 "geometry_msgs/msg/TwistStamped",
                 "geometry_msgs/msg/PoseStamped",
                 "nav_msgs/msg/Odometry",
+                "std_msgs/msg/Float64",
+                "std_msgs/msg/Bool",
+                "control_msgs/msg/GripperCommand",
             ],
         };
         known.contains(&ty)
@@ -451,4 +457,28 @@ async fn serve<S>(
             }
         }
     }
+}
+
+/// A fixed arm unit `id` at y = `y` driven through `peer` (ROS 2): EE targets on
+/// `/<id>/ee_target`, EE poses from `/<id>/ee_pose`; `arm_extra` is appended to its
+/// `[unit.arm]` section (e.g. a `[unit.arm.gripper]` table).
+#[allow(dead_code)]
+pub fn arm_unit(id: &str, y: f64, peer: &Peer, arm_extra: &str) -> String {
+    format!(
+        r#"
+[[unit]]
+id = "{id}"
+[unit.arm]
+world_from_mount = {{ p = [0, {y}, 0] }}
+reach = {{ max_radius = 0.9 }}
+{arm_extra}
+[unit.rosbridge]
+url = "{}"
+ros_version = 2
+ee_target_topic = "/{id}/ee_target"
+ee_pose_topic = "/{id}/ee_pose"
+feedback_timeout_s = 0.5
+"#,
+        peer.url()
+    )
 }
