@@ -642,9 +642,13 @@ impl Controller {
                     let mode = crate::modes::describe(&self.system, &self.modes.mode());
                     return Err(GripperError::NoGripper(mode.targets.join(", ")).into());
                 }
-                let close = !arms
-                    .iter()
-                    .all(|i| self.grippers[*i].is_some_and(|g| g.commanded == Some(true)));
+                // Closed: commanded to close, or closed without a command yet (as the UI's).
+                let close = !arms.iter().all(|i| {
+                    self.grippers[*i].is_some_and(|g| {
+                        g.commanded == Some(true)
+                            || (g.commanded.is_none() && g.feedback.state == GripperState::Closed)
+                    })
+                });
                 for i in &arms {
                     self.check_gripper(*i, close)?;
                 }

@@ -169,6 +169,32 @@ function watchConsole(page, name) {
  * command rate, the help and the Safety panel state its watchdog, a fraction limit reads as a
  * percentage of the limit, and the grasp strain is coloured by its strain thresholds.
  */
+/** The deck's gripper button opens and closes the targeted arm's gripper; the state and the view follow. */
+async function gripperDeck(page) {
+  step = 'grippers: the deck button, the state and the jaws drawn';
+  await page.keyboard.press('Digit1');
+  await until(page, () => window.coopTeleop.state.mode.group === 1 && window.coopTeleop.state.mode.targets.join() === 'husky.arm', null, 'group 1 on husky.arm');
+  const sel = '#gripper-buttons button[data-arm="husky.arm"]';
+  await until(page, (q) => !!document.querySelector(q), sel, 'a gripper button for husky.arm on the deck');
+  const g = () => page.evaluate(() => window.coopTeleop.state.robots[0].arm.gripper);
+  check((await g()).state === 'closed', 'husky.arm\'s gripper starts closed (sim-paper)');
+  const box = await page.$eval(sel, (n) => { const r = n.getBoundingClientRect(); return [r.width, r.height]; });
+  check(box[0] >= 44 && box[1] >= 44, `the gripper button is a 44 px touch target (${box.join(' × ')})`);
+  const closedGap = await page.evaluate(() => window.coopTeleop.world.jaws('husky.arm').gap);
+  await page.click(sel);
+  await until(page, () => window.coopTeleop.state.robots[0].arm.gripper.state === 'open', null, 'the gripper open in the state');
+  check((await g()).commanded === 'open', 'the state shows the open command');
+  await until(page, () => { const j = window.coopTeleop.world.jaws('husky.arm'); return j?.visible && j.state === 'open'; }, null, 'the view to draw the jaws open');
+  const openGap = await page.evaluate(() => window.coopTeleop.world.jaws('husky.arm').gap);
+  check(openGap > closedGap, `the jaws are drawn wider open (${openGap} m) than closed (${closedGap} m)`);
+  await until(page, (q) => /Grip husky/.test(document.querySelector(q)?.textContent ?? ''), sel, 'the button to offer closing');
+  await page.click(sel);
+  await until(page, () => window.coopTeleop.state.robots[0].arm.gripper.state === 'closed', null, 'the gripper closed again in the state');
+  await until(page, () => window.coopTeleop.world.jaws('husky.arm').state === 'closed', null, 'the view to draw the jaws closed');
+  check(/closed/.test(await text(page, '.gripper-state[data-arm="husky.arm"]')), 'the side panel says closed');
+  log(`grippers: deck button ${box.join(' × ')} px; husky.arm opened and closed, jaws ${closedGap} → ${openGap} m`);
+}
+
 async function tunedChecks() {
   const ctx = await browser.newContext({ viewport: { width: 1280, height: 860 } });
   step = 'tuned console: load and connect';
@@ -400,6 +426,7 @@ try {
   check((await text(op, '#st-conn')) === 'connected', 'status says connected');
   await until(op, () => !!window.coopTeleop.input.padId, null, 'the emulated gamepad to be seen');
   log(`connected as operator; ${await text(op, '#st-latency')} round trip`);
+  await gripperDeck(op);
 
   step = 'canvas renders';
   await sleep(400);

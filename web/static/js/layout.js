@@ -28,6 +28,7 @@ export const ACTIONS = {
   help: { kind: 'press', label: 'Help overlay' },
   speed_up: { kind: 'press', label: 'Speed scale +10 %' },
   speed_down: { kind: 'press', label: 'Speed scale −10 %' },
+  gripper: { kind: 'press', label: 'Grippers of the targeted arms: close (open when all are closed)' },
 };
 
 /** Names of the standard mapping's buttons and axes, for display. */
@@ -60,6 +61,7 @@ export const DEFAULT_PAD = {
     help: 8,          // Back
     speed_up: 12,     // D-pad up
     speed_down: 13,   // D-pad down
+    gripper: 11,      // R3 (right stick press), as on the server's gamepad
   },
 };
 
@@ -84,6 +86,7 @@ export const KEYBOARD = {
     help: ['KeyH', 'Slash'],
     speed_up: ['Equal', 'NumpadAdd'],
     speed_down: ['Minus', 'NumpadSubtract'],
+    gripper: ['KeyC'],
   },
   /** Keys outside the gamepad's action set. */
   extra: [
@@ -115,6 +118,7 @@ export const ONSCREEN = [
   ['HOLD TO ENABLE', 'deadman: motion only while held (touch: hold it with one finger, drag a stick with another; mouse: hold Space and drag)'],
   ['Precision', 'toggle ×0.25'],
   ['Group ⟳ / Target ⟳', 'cycle the mode group / the target'],
+  ['Grip / Release UNIT', 'close / open that targeted arm\'s gripper (a cooperative group needs every grasping gripper closed; a holding one opens only in group 1)'],
   ['E-STOP / Reset', 'latch / clear the emergency stop'],
   ['Speed', 'speed scale 10–100 %'],
 ];

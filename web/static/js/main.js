@@ -21,6 +21,7 @@ import { rule, setHello } from './rules.js';
 import { strainLevel, strainText, verdict } from './verdict.js';
 import { Feedback } from './feedback.js';
 import { closeBases } from './proximity.js';
+import { GripperButtons, GripperPanel, toggleMessages } from './grippers.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -55,6 +56,9 @@ let uiRole = null;
 let systemKey = '';
 let parts = new Map();
 let deck = null;
+let gripperButtons = null;
+const gripperPanel = new GripperPanel();
+document.querySelector('.units-section')?.after(gripperPanel.el);
 let settingsPanel = null;
 let busyHint = false;
 let proximity = [];
@@ -92,6 +96,12 @@ function act(action) {
     case 'toggle_axes': {
       const next = state?.options?.rotation_axes === 'world' ? 'local' : 'world';
       if (send({ type: 'options', rotation_axes: next })) toast(`Object rotation axes: ${next === 'local' ? 'object (local)' : 'world'}`, 'info', 2000);
+      break;
+    }
+    case 'gripper': {
+      const messages = toggleMessages(state, hello?.system);
+      if (messages.length === 0) toast('No gripper on the targeted parts', 'info', 2000);
+      for (const m of messages) send(m);
       break;
     }
     case 'speed_up': case 'speed_down':
@@ -223,6 +233,8 @@ function applyRole(role) {
   if (op) {
     deck = new Deck($('deck'), { onAction: act, settings });
     input.setDeck(deck);
+    gripperButtons = new GripperButtons(send);
+    deck.el.querySelector('.deck-actions')?.append(gripperButtons.el);
     settingsPanel = new SettingsPanel($('settings'), { settings, send });
     pendingBar = new PendingBar($('pending'), selection);
     $('deck').hidden = false;
@@ -230,6 +242,7 @@ function applyRole(role) {
   } else {
     deck?.destroy();
     deck = null;
+    gripperButtons = null;
     input.setDeck(null);
     settingsPanel?.destroy();
     settingsPanel = null;
@@ -252,6 +265,7 @@ function setSystem(h) {
   setHello(h);
   input.start(rule('server.command_rate_hz'));
   setText($('system-name'), h.system.name);
+  gripperPanel.setSystem(h.system);
   document.title = `coop-teleop · ${h.system.name}`;
   parts = new Map();
   for (const u of h.system.units) {
@@ -368,6 +382,8 @@ function onState(s) {
   units.update(s, selection.group === s.mode.group ? selection.pending : []);
   pendingBar?.update(s.mode);
   settingsPanel?.setState(s);
+  gripperPanel.update(s, hello?.system);
+  gripperButtons?.update(s, hello?.system);
   input.browserSource = s.operator?.source !== 'server_gamepad';
   if (s.mode.group !== onState.group || s.mode.targets.join() !== onState.targets) {
     if (onState.group !== undefined) {

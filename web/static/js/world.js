@@ -6,6 +6,7 @@
 // picked-but-not-applied parts violet; untracked and disconnected parts red and tagged.
 
 import * as THREE from 'three';
+import { Jaws } from './grippers.js';
 import { axesTriad, linkMesh, setLink } from './view.js';
 import { el, limitMargin, num, setText, splitPart } from './ui.js';
 import { traitsOf } from './rules.js';
@@ -208,7 +209,8 @@ export class World {
     const target = new THREE.Mesh(new THREE.SphereGeometry(0.05, 12, 8), targetMat);
     const targetAxes = axesTriad(0.1, 0.004, 0.45);
     const tether = segment(new THREE.LineDashedMaterial({ color: COLOURS.ghost, dashSize: 0.02, gapSize: 0.015 }));
-    g.add(...links, ...joints, mountDisc, ee, eeAxes, target, targetAxes, tether);
+    const jaws = new Jaws(THREE);
+    g.add(...links, ...joints, mountDisc, ee, eeAxes, target, targetAxes, tether, jaws.group);
     let pedestal = null;
     if (a.mount.world_from_mount) {
       pedestal = pick(new THREE.Mesh(new THREE.CylinderGeometry(0.09, 0.12, 1, 20), new THREE.MeshStandardMaterial({ color: 0x2b3447, roughness: 0.8 })));
@@ -218,7 +220,7 @@ export class World {
     this.root.add(g, shell);
     const local = a.mount.base_from_mount ?? a.mount.world_from_mount;
     return {
-      g, mat, links, joints, mountDisc, ee, eeAxes, target, targetMat, targetAxes, tether, pedestal, shell,
+      g, mat, links, joints, mountDisc, ee, eeAxes, target, targetMat, targetAxes, tether, pedestal, shell, jaws,
       fixed: Boolean(a.mount.world_from_mount), mountLocal: poseMatrix(local), reach: a.reach,
       mount: new THREE.Matrix4(), eePos: null,
     };
@@ -271,6 +273,17 @@ export class World {
    *   bases too close (proximity.js) }
    * @returns {THREE.Vector3|null} the centre of the targeted parts (for follow mode)
    */
+  /** The jaws drawn on arm `armId`'s end effector: shown, their gap (m) and the state drawn. */
+  jaws(armId) {
+    for (const u of this.units?.values?.() ?? []) {
+      if (u.cfg?.arm?.id === armId && u.arm) {
+        const j = u.arm.jaws;
+        return { visible: j.group.visible, gap: j.gap, state: j.state };
+      }
+    }
+    return null;
+  }
+
   update(s, ui) {
     if (!this.system) return null;
     const mode = s.mode;
@@ -421,6 +434,7 @@ export class World {
     A.g.visible = mountOk || Boolean(eePos);
     if (mountOk) this.drawLinks(u, eePos, ctx.box);
     this.showEeAndTarget(A, a, eePos, ctx.box);
+    A.jaws.update(eePos ? a.ee : null, a?.gripper ?? null, applyPose);
     const down = a && a.link && !a.link.up;
     const grasping = ctx.traits.cooperative && ctx.grasp.has(partId);
     this.paintArm(A, role, grasping, down);
