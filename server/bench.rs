@@ -418,6 +418,16 @@ pub fn run_traced(
         group: u64::from(s.group),
         targets: s.targets.clone(),
     };
+    let closes: Vec<Event> = system
+        .arms
+        .iter()
+        .filter(|a| a.gripper)
+        .map(|a| Event::Gripper {
+            arm: a.id.clone(),
+            close: true,
+        })
+        .collect();
+    let mut selected = false;
     let leader = system.part(&s.targets[0]).and_then(|p| match p {
         crate::system::Part::Base(b) => Some(b),
         crate::system::Part::Arm(_) => None,
@@ -463,13 +473,17 @@ pub fn run_traced(
                 t < at
             })
             .map_or(([0.0; 6], false), |(_, a, dm)| (*a, *dm));
-        let events = if k == 0 {
-            vec![select.clone()]
-        } else {
-            Vec::new()
-        };
+        // The grippers close first (a cooperative mode needs them closed on the object); the
+        // mode is asked for until it is entered.
+        let mut events: Vec<Event> = if k == 0 { closes.clone() } else { Vec::new() };
+        if !selected {
+            events.push(select.clone());
+        }
         let rec = session.tick(axes, deadman, events);
         let out = &rec.output;
+        if !selected {
+            selected = out.event_results.last().is_some_and(|r| r.is_ok());
+        }
         let world = &session.world;
         if let Some(w) = trace.as_mut() {
             if k == 0 {

@@ -377,6 +377,19 @@ mod tests {
         assert_eq!(ev, vec![Event::CycleTarget, Event::Estop]);
         let (_, _, ev) = m.map(&press);
         assert!(ev.is_empty(), "held buttons fire once");
+        let r3 = PadState {
+            buttons: Buttons {
+                r3: true,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (_, _, ev) = m.map(&r3);
+        assert_eq!(
+            ev,
+            vec![Event::GripperToggle],
+            "R3 toggles the targeted grippers"
+        );
         let down = PadState {
             buttons: Buttons {
                 down: true,
