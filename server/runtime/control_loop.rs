@@ -192,6 +192,7 @@ fn ticks(
             mount_from_ee,
             base_links,
             arm_links,
+            gripper_links,
             truth,
         } = backends.tick(&mut controller, now, operator, events, &mut poses);
         if stop_now {
@@ -246,6 +247,7 @@ fn ticks(
             localisation: backends.poses.link(now),
             base_links,
             arm_links,
+            gripper_links,
             truth,
             operator: info,
             motion: motion.clone(),
