@@ -171,13 +171,13 @@ function watchConsole(page, name) {
  * command rate, the help and the Safety panel state its watchdog, a fraction limit reads as a
  * percentage of the limit, and the grasp strain is coloured by its strain thresholds.
  */
-/** The deck's gripper button opens and closes the targeted arm's gripper; the state and the view follow. */
+/** The gripper button (over the 3D view) opens and closes the targeted arm's gripper; the state and the view follow. */
 async function gripperDeck(page) {
   step = 'grippers: the deck button, the state and the jaws drawn';
   await page.keyboard.press('Digit1');
   await until(page, () => window.coopTeleop.state.mode.group === 1 && window.coopTeleop.state.mode.targets.join() === 'husky.arm', null, 'group 1 on husky.arm');
   const sel = '#gripper-buttons button[data-arm="husky.arm"]';
-  await until(page, (q) => !!document.querySelector(q), sel, 'a gripper button for husky.arm on the deck');
+  await until(page, (q) => !!document.querySelector(q), sel, 'a gripper button for husky.arm (over the view)');
   const g = () => page.evaluate(() => window.coopTeleop.state.robots[0].arm.gripper);
   check((await g()).state === 'closed', 'husky.arm\'s gripper starts closed (sim-paper)');
   const box = await page.$eval(sel, (n) => { const r = n.getBoundingClientRect(); return [r.width, r.height]; });

@@ -243,7 +243,9 @@ function applyRole(role) {
     deck = new Deck($('deck'), { onAction: act, settings });
     input.setDeck(deck);
     gripperButtons = new GripperButtons(send);
-    deck.el.querySelector('.deck-actions')?.append(gripperButtons.el);
+    // Over the 3D view's top-left corner, not in the deck: a row more in the deck would cost
+    // the tablet layout its half-height view.
+    $('view').append(gripperButtons.el);
     settingsPanel = new SettingsPanel($('settings'), { settings, send });
     pendingBar = new PendingBar($('pending'), selection);
     $('deck').hidden = false;
@@ -251,6 +253,7 @@ function applyRole(role) {
   } else {
     deck?.destroy();
     deck = null;
+    gripperButtons?.el.remove();
     gripperButtons = null;
     input.setDeck(null);
     settingsPanel?.destroy();
