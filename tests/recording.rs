@@ -251,6 +251,10 @@ fn python_reads_it_back(path: &Path, streamed: &[Value]) {
     assert!(streamed.len() > 30, "{} states streamed", streamed.len());
     for s in streamed {
         let tick = s["tick"].as_u64().expect("tick");
+        if tick == 0 {
+            // What a client sees before the loop's first tick: not a tick, not recorded.
+            continue;
+        }
         assert_eq!(
             by_tick.get(&tick).copied(),
             s["time"].as_f64(),

@@ -324,7 +324,9 @@ fn initial_snapshot(system: &Arc<System>, plan: &Plan) -> Snapshot {
             n
         ],
     };
-    let output = c.step(&input);
+    let mut output = c.step(&input);
+    // Not a tick of the loop (whose first is tick 1): what clients see before it runs.
+    output.tick = 0;
     let down = || crate::backend::Link::down("none", "starting");
     Snapshot {
         output,
