@@ -79,6 +79,11 @@ enum Command {
     /// flooder, a blind operator, a slowloris) and print what its operator feels, phase by
     /// phase, against the quiet figures. Sends only deadman-released commands.
     Loadtest(coop_teleop::loadtest::LoadtestArgs),
+    /// Serve a recording (`serve --record`) to the web console with a timeline: everyone
+    /// observes, each with their own play/pause, speed and seek; nothing moves.
+    Replay(coop_teleop::replay::ReplayArgs),
+    /// Render one of the paper's figure types from a recording as SVG (`--list` names them).
+    Plot(coop_teleop::plot::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -143,5 +148,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ),
         Some(Command::Natnet(cmd)) => coop_teleop::natnet::cli::run(cmd),
         Some(Command::Loadtest(args)) => coop_teleop::loadtest::run(args),
+        Some(Command::Replay(args)) => coop_teleop::replay::run(args),
+        Some(Command::Plot(args)) => coop_teleop::plot::run(args),
     }
 }

@@ -46,6 +46,35 @@ pub enum ClientMessage {
     InputSource(InputSourceChoice),
     /// Start or stop recording the session (to `[record] dir`).
     Record(RecordChoice),
+    /// Replay only: play this connection's cursor (from the start again when at the end).
+    Play {},
+    /// Replay only: pause this connection's cursor.
+    Pause {},
+    /// Replay only: move this connection's cursor to a time.
+    Seek(Seek),
+    /// Replay only: this connection's playback speed.
+    Speed(PlaybackSpeed),
+}
+
+/// Slowest replay speed, times real time.
+pub const MIN_PLAYBACK_SPEED: f64 = 0.1;
+/// Fastest replay speed, times real time.
+pub const MAX_PLAYBACK_SPEED: f64 = 10.0;
+
+/// `seek`: where to put the replay cursor.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Seek {
+    /// Controller time of the recording, seconds (clamped to `hello.replay.start`..`end`).
+    pub time: f64,
+}
+
+/// `speed`: the replay's playback speed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlaybackSpeed {
+    /// Times real time, `hello.replay.min_speed` (0.1) to `max_speed` (10).
+    pub speed: f64,
 }
 
 /// `record`: start (`on: true`) or stop recording.
@@ -165,6 +194,10 @@ impl ClientMessage {
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
             ClientMessage::Record(_) => "record",
+            ClientMessage::Play {} => "play",
+            ClientMessage::Pause {} => "pause",
+            ClientMessage::Seek(_) => "seek",
+            ClientMessage::Speed(_) => "speed",
         }
     }
 
@@ -179,7 +212,19 @@ impl ClientMessage {
 
     /// True for messages only the operator may send.
     pub fn needs_operator(&self) -> bool {
-        !matches!(self, ClientMessage::Ping(_) | ClientMessage::Claim(_))
+        !matches!(self, ClientMessage::Ping(_) | ClientMessage::Claim(_)) && !self.is_playback()
+    }
+
+    /// True for a replay's playback controls (`play`, `pause`, `seek`, `speed`): any observer
+    /// of a replay may send them; a live console refuses them (`not_replay`).
+    pub fn is_playback(&self) -> bool {
+        matches!(
+            self,
+            ClientMessage::Play {}
+                | ClientMessage::Pause {}
+                | ClientMessage::Seek(_)
+                | ClientMessage::Speed(_)
+        )
     }
 
     /// The control loop's request this message is (mode changes, reset, options), if it is one.
@@ -202,7 +247,11 @@ impl ClientMessage {
             | ClientMessage::Claim(_)
             | ClientMessage::Release {}
             | ClientMessage::InputSource(_)
-            | ClientMessage::Record(_) => None,
+            | ClientMessage::Record(_)
+            | ClientMessage::Play {}
+            | ClientMessage::Pause {}
+            | ClientMessage::Seek(_)
+            | ClientMessage::Speed(_) => None,
         }
     }
 
@@ -228,6 +277,22 @@ impl ClientMessage {
                     )),
                     None => Ok(()),
                 }
+            }
+            ClientMessage::Seek(Seek { time }) if !time.is_finite() => Err(ProtocolError::new(
+                "bad_value",
+                "`time` (where to seek) must be a finite number of seconds",
+            )),
+            ClientMessage::Speed(PlaybackSpeed { speed })
+                if !(speed.is_finite()
+                    && (MIN_PLAYBACK_SPEED..=MAX_PLAYBACK_SPEED).contains(speed)) =>
+            {
+                Err(ProtocolError::new(
+                    "bad_value",
+                    format!(
+                        "`speed` = {speed} is outside [{MIN_PLAYBACK_SPEED}, {MAX_PLAYBACK_SPEED}] \
+                         (times real time)"
+                    ),
+                ))
             }
             ClientMessage::Select(s) if s.targets.len() > MAX_SELECT_TARGETS => {
                 Err(ProtocolError::new(
@@ -392,6 +457,26 @@ mod tests {
             "{}",
             unknown.message
         );
+    }
+
+    #[test]
+    fn playback_controls_decode_and_are_checked() {
+        assert_eq!(
+            ClientMessage::decode(r#"{"type":"seek","time":12.5}"#),
+            Ok(ClientMessage::Seek(Seek { time: 12.5 }))
+        );
+        assert_eq!(
+            ClientMessage::decode(r#"{"type":"speed","speed":10}"#),
+            Ok(ClientMessage::Speed(PlaybackSpeed { speed: 10.0 }))
+        );
+        assert_eq!(code(r#"{"type":"speed","speed":0.05}"#), "bad_value");
+        assert_eq!(code(r#"{"type":"speed","speed":11}"#), "bad_value");
+        assert_eq!(code(r#"{"type":"seek"}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"play","at":1}"#), "bad_message");
+        for text in [r#"{"type":"play"}"#, r#"{"type":"pause"}"#] {
+            let m = ClientMessage::decode(text).expect("valid");
+            assert!(m.is_playback() && !m.needs_operator() && m.request().is_none());
+        }
     }
 
     #[test]

@@ -57,6 +57,33 @@ pub enum EventKind {
     Recording,
 }
 
+impl EventKind {
+    /// Every kind.
+    pub const ALL: [EventKind; 14] = [
+        EventKind::Mode,
+        EventKind::Deadman,
+        EventKind::Estop,
+        EventKind::Reset,
+        EventKind::Watchdog,
+        EventKind::Freeze,
+        EventKind::Unfreeze,
+        EventKind::Limit,
+        EventKind::LimitEnd,
+        EventKind::LinkUp,
+        EventKind::LinkDown,
+        EventKind::Operator,
+        EventKind::Strain,
+        EventKind::Recording,
+    ];
+
+    /// The kind whose Rust name (`LinkUp`) is `name`: how a recording's `/events` log names it.
+    pub fn from_rust_name(name: &str) -> Option<EventKind> {
+        EventKind::ALL
+            .into_iter()
+            .find(|k| format!("{k:?}") == name)
+    }
+}
+
 /// How much an event matters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -69,9 +96,9 @@ pub enum EventLevel {
     Error,
 }
 
-/// `GET /api/events`: the most recent events, oldest first.
+/// `GET /api/events`: the most recent events, oldest first (in a replay: the recording's).
 #[derive(Debug, Serialize, JsonSchema)]
 pub struct Events {
-    /// At most the last 500.
+    /// At most the last 500 (in a replay: every recorded event, at most 10 000).
     pub events: Vec<Event>,
 }

@@ -28,6 +28,35 @@ pub struct ConsoleInfo {
     pub control: ControlInfo,
     /// The server's.
     pub server: ServerInfo,
+    /// The recording served, when this console is a replay (`coop-teleop replay FILE`).
+    pub replay: Option<ReplayInfo>,
+}
+
+/// What a replay serves: the recording (`hello.replay`). Everyone is an observer; nothing
+/// moves; each connection has its own playback cursor (`play`, `pause`, `seek`, `speed`).
+#[derive(Clone, Debug, Serialize, JsonSchema)]
+pub struct ReplayInfo {
+    /// The recording's file name.
+    pub file: String,
+    /// Controller time of its first state, seconds.
+    pub start: f64,
+    /// Controller time of its last state, seconds.
+    pub end: f64,
+    /// `end - start`, seconds.
+    pub duration: f64,
+    /// States recorded (one per control tick).
+    pub ticks: u64,
+    /// Events recorded (`GET /api/events` lists them).
+    pub events: usize,
+    /// The file ended before its summary (the recorder was killed): it is replayed up to its
+    /// last whole chunk.
+    pub truncated: bool,
+    /// Slowest playback speed a `speed` message may ask.
+    pub min_speed: f64,
+    /// Fastest.
+    pub max_speed: f64,
+    /// The config the session ran (TOML text, as recorded).
+    pub config: String,
 }
 
 /// `hello`: [`ConsoleInfo`] and this connection's role.
@@ -49,6 +78,9 @@ pub struct Hello<'a> {
     pub control: &'a ControlInfo,
     /// Server settings.
     pub server: &'a ServerInfo,
+    /// Present only in a replay: the recording served.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay: Option<&'a ReplayInfo>,
 }
 
 impl ConsoleInfo {
@@ -94,6 +126,7 @@ impl ConsoleInfo {
                 max_messages_per_s: plan.server.max_messages_per_s,
                 observer_estop: plan.server.observer_estop,
             },
+            replay: None,
         }
     }
 
@@ -108,6 +141,7 @@ impl ConsoleInfo {
             groups: &self.groups,
             control: &self.control,
             server: &self.server,
+            replay: self.replay.as_ref(),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The WebSocket protocol (DESIGN §9), both directions, as types: what a client may send
 //! ([`client`]), and every message the server sends ([`ServerMessage`]: [`hello`], [`state`],
-//! `role`, `pong`, `error`, `ack`) — plus the two HTTP bodies built from the same types (the
+//! `role`, `pong`, `error`, `ack`, `event`, and a replay's `playback`) — plus the two HTTP bodies built from the same types (the
 //! modes list, the health report).
 //!
 //! Text frames of JSON, one message each, tagged by `"type"`. Every refusal has a stable `code`
@@ -46,6 +46,21 @@ pub enum ServerMessage<'a> {
     Ack(Ack),
     /// Something happened (the event log).
     Event(event::Event),
+    /// A replay's playback cursor (`coop-teleop replay` only): sent on every change and with
+    /// every state streamed.
+    Playback(Playback),
+}
+
+/// `playback`: where this connection's replay cursor is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct Playback {
+    /// Playback time: controller time of the recording, seconds (`hello.replay.start` to
+    /// `hello.replay.end`).
+    pub time: f64,
+    /// Playing (false: paused, or at the end).
+    pub playing: bool,
+    /// Playback speed, times real time.
+    pub speed: f64,
 }
 
 impl ServerMessage<'_> {

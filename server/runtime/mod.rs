@@ -370,14 +370,19 @@ async fn shutdown_signal() -> anyhow::Result<Ending> {
     }
 }
 
-/// `coop-teleop serve`: runs the console until Ctrl-C or SIGTERM.
-pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
+/// Logs to stderr at `RUST_LOG` (default `info`): the binary's servers (`serve`, `replay`).
+pub fn init_logging() {
     let filter =
         tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .try_init();
+}
+
+/// `coop-teleop serve`: runs the console until Ctrl-C or SIGTERM.
+pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    init_logging();
     stop_on_panic();
     let (plan, source) = load_config(args.config.as_deref())?;
     let bind = args.bind.unwrap_or_else(|| plan.server.bind.clone());

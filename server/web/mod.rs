@@ -12,6 +12,7 @@
 mod assets;
 mod guard;
 pub(crate) mod listener;
+pub(crate) mod replay;
 pub(crate) mod session;
 pub(crate) mod tls;
 
@@ -178,13 +179,24 @@ async fn guard_request(
     request: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> Response {
+    guarded(&app.allowed, &app.csp, request, next).await
+}
+
+/// [`guard_request`]'s work, for any console (live or replay): answers only requests whose
+/// `Host` is `allowed`, and adds the security headers with `csp` to every response.
+pub(super) async fn guarded(
+    allowed: &guard::Allowed,
+    csp: &HeaderValue,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
     let host = request
         .headers()
         .get(header::HOST)
         .and_then(|h| h.to_str().ok())
         .or_else(|| request.uri().authority().map(|a| a.as_str()))
         .unwrap_or("");
-    let mut response = if app.allowed.host(host) {
+    let mut response = if allowed.host(host) {
         next.run(request).await
     } else {
         tracing::warn!(
@@ -197,11 +209,12 @@ async fn guard_request(
         )
             .into_response()
     };
-    guard::add_security_headers(response.headers_mut(), &app.csp);
+    guard::add_security_headers(response.headers_mut(), csp);
     response
 }
 
-fn json_response(status: StatusCode, body: String) -> Response {
+/// A JSON body that is never cached.
+pub(super) fn json_response(status: StatusCode, body: String) -> Response {
     (
         status,
         [

@@ -158,7 +158,7 @@ fn claim(
 
 /// A token bucket: `rate` messages per second, bursts up to `rate`; refusals counted per
 /// [`FLOOD_WINDOW`].
-struct Bucket {
+pub(super) struct Bucket {
     rate: f64,
     tokens: f64,
     at: Instant,
@@ -168,7 +168,7 @@ struct Bucket {
 }
 
 impl Bucket {
-    fn new(rate: u32) -> Bucket {
+    pub(super) fn new(rate: u32) -> Bucket {
         let now = Instant::now();
         Bucket {
             rate: f64::from(rate),
@@ -180,7 +180,7 @@ impl Bucket {
         }
     }
 
-    fn take(&mut self) -> bool {
+    pub(super) fn take(&mut self) -> bool {
         let now = Instant::now();
         self.tokens =
             (self.tokens + now.duration_since(self.at).as_secs_f64() * self.rate).min(self.rate);
@@ -200,7 +200,7 @@ impl Bucket {
 
     /// More messages refused in the current window than the limit lets through in it: the
     /// client sends at more than twice the rate.
-    fn flooding(&self) -> bool {
+    pub(super) fn flooding(&self) -> bool {
         self.refused as f64 > self.rate * FLOOD_WINDOW.as_secs_f64()
     }
 }
@@ -657,6 +657,15 @@ fn handle(
 ) -> Result<(), ProtocolError> {
     let desk = &app.desk;
     let operator = desk.is_operator(id);
+    if msg.is_playback() {
+        return Err(ProtocolError::new(
+            "not_replay",
+            format!(
+                "`{}` controls a replay (coop-teleop replay FILE); this console is live",
+                msg.kind()
+            ),
+        ));
+    }
     let observer_stop = app.config.observer_estop && matches!(msg, ClientMessage::Estop {});
     if msg.needs_operator() && !operator && !observer_stop {
         return Err(ProtocolError::new(

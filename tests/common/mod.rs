@@ -88,6 +88,33 @@ impl Server {
         Server { child, addr }
     }
 
+    /// Starts `coop-teleop replay FILE` (plus `extra` arguments) on a free port.
+    pub fn start_replay(file: &std::path::Path, extra: &[&str]) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+            .arg("replay")
+            .arg(file)
+            .args(extra)
+            .args(["--bind", "127.0.0.1:0"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start coop-teleop replay");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut lines = BufReader::new(stdout).lines();
+        let addr = lines
+            .by_ref()
+            .map_while(Result::ok)
+            .find_map(|l| {
+                l.strip_prefix("listening on http://")
+                    .map(|a| a.trim().to_string())
+            })
+            .expect("the replay prints `listening on http://ADDR`");
+        std::thread::spawn(move || for _ in lines {});
+        Server { child, addr }
+    }
+
     /// The server's process id.
     pub fn pid(&self) -> u32 {
         self.child.id()
