@@ -10,6 +10,10 @@
 //! `/usr/bin/chromium`): a missing one fails the test with what to install — never a skip.
 //! The operator view's screenshot is kept as `tests/artifacts/operator-view.png`, and one per
 //! layout as `tests/artifacts/layout-WxH.png`.
+//! A second test records a short session (`serve --record`), serves it with `coop-teleop
+//! replay` and runs `node web/tests/replay.mjs <replay-url> <artifact-dir>`: the timeline, play,
+//! pause and seek in the page (screenshots `tests/artifacts/replay-WxH.png`). The two run one
+//! after the other.
 
 mod common;
 
@@ -143,35 +147,39 @@ fn tuned_json() -> String {
     serde_json::Value::Object(fields).to_string()
 }
 
-#[test]
-fn web_console_in_headless_chromium() {
-    let root = root();
-    let chromium = chromium();
-    node_ok(&root);
-    // The real binary on a free port (`serve --bind 127.0.0.1:0 --operator-token …`, address
-    // read from its `listening on` line), killed on drop — also when this test fails.
-    let server = common::Server::start_with(&["serve"]);
-    let base = server.url("");
-    let tuned_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-tuned.toml");
-    write_tuned_config(&tuned_config);
-    let tuned = common::Server::start(tuned_config.to_str().expect("a UTF-8 temp path"));
-    let mortal = common::Server::start_with(&["serve"]);
-    let token = common::TOKEN;
-    let artifacts = root.join("tests/artifacts");
-    std::fs::create_dir_all(&artifacts).expect("create tests/artifacts");
+/// One node script's run: how it ended (`None`: killed after [`NODE_TIMEOUT`]) and its output.
+struct NodeRun {
+    status: Option<std::process::ExitStatus>,
+    stdout: String,
+    stderr: String,
+}
 
+impl NodeRun {
+    /// Fails the test unless the script passed; prints its log.
+    fn passed(&self) {
+        let (stdout, stderr) = (&self.stdout, &self.stderr);
+        match self.status {
+            Some(s) if s.success() => print!("{stdout}"),
+            Some(s) => panic!("browser checks failed ({s}):\n{stdout}\n{stderr}"),
+            None => panic!(
+                "browser checks did not finish within {} s:\n{stdout}\n{stderr}",
+                NODE_TIMEOUT.as_secs()
+            ),
+        }
+    }
+}
+
+/// Runs `node SCRIPT ARGS…` in `web/` with Chromium, killed after [`NODE_TIMEOUT`].
+fn run_node(root: &Path, chromium: &Path, script: &str, args: &[String]) -> NodeRun {
     let mut node = Command::new("node")
-        .arg(root.join("web/tests/browser.mjs"))
-        .args([base.as_str(), token])
-        .arg(&artifacts)
-        .args([tuned.url(""), tuned_json()])
-        .args([mortal.url(""), mortal.pid().to_string()])
+        .arg(root.join(script))
+        .args(args)
         .current_dir(root.join("web"))
-        .env("CHROMIUM", &chromium)
+        .env("CHROMIUM", chromium)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("run node web/tests/browser.mjs");
+        .unwrap_or_else(|e| panic!("run node {script}: {e}"));
     let mut out = node.stdout.take().expect("node stdout");
     let mut err = node.stderr.take().expect("node stderr");
     let out_reader = std::thread::spawn(move || {
@@ -196,23 +204,116 @@ fn web_console_in_headless_chromium() {
         }
         std::thread::sleep(Duration::from_millis(100));
     };
-    let stdout = out_reader.join().unwrap_or_default();
-    let stderr = err_reader.join().unwrap_or_default();
+    NodeRun {
+        status,
+        stdout: out_reader.join().unwrap_or_default(),
+        stderr: err_reader.join().unwrap_or_default(),
+    }
+}
+
+/// The browser runs one at a time: two Chromiums on a small machine would time each other out.
+static ONE_BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// What a browser test needs first: its turn, the repository, Chromium, Node with
+/// playwright-core, and the artifact directory.
+fn prepare() -> (
+    std::sync::MutexGuard<'static, ()>,
+    PathBuf,
+    PathBuf,
+    PathBuf,
+) {
+    let one = ONE_BROWSER
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let root = root();
+    let chromium = chromium();
+    node_ok(&root);
+    let artifacts = root.join("tests/artifacts");
+    std::fs::create_dir_all(&artifacts).expect("create tests/artifacts");
+    (one, root, chromium, artifacts)
+}
+
+#[test]
+fn web_console_in_headless_chromium() {
+    let (_one, root, chromium, artifacts) = prepare();
+    // The real binary on a free port (`serve --bind 127.0.0.1:0 --operator-token …`, address
+    // read from its `listening on` line), killed on drop — also when this test fails.
+    let server = common::Server::start_with(&["serve"]);
+    let base = server.url("");
+    let tuned_config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-tuned.toml");
+    write_tuned_config(&tuned_config);
+    let tuned = common::Server::start(tuned_config.to_str().expect("a UTF-8 temp path"));
+    let mortal = common::Server::start_with(&["serve"]);
+    let token = common::TOKEN;
+
+    let run = run_node(
+        &root,
+        &chromium,
+        "web/tests/browser.mjs",
+        &[
+            base,
+            token.to_string(),
+            artifacts.display().to_string(),
+            tuned.url(""),
+            tuned_json(),
+            mortal.url(""),
+            mortal.pid().to_string(),
+        ],
+    );
     drop(server);
     drop(tuned);
     drop(mortal);
-    match status {
-        Some(s) if s.success() => {
-            print!("{stdout}");
-            assert!(
-                artifacts.join("operator-view.png").exists(),
-                "the operator view screenshot was not written"
-            );
-        }
-        Some(s) => panic!("browser checks failed ({s}):\n{stdout}\n{stderr}"),
-        None => panic!(
-            "browser checks did not finish within {} s:\n{stdout}\n{stderr}",
-            NODE_TIMEOUT.as_secs()
-        ),
-    }
+    run.passed();
+    assert!(
+        artifacts.join("operator-view.png").exists(),
+        "the operator view screenshot was not written"
+    );
+}
+
+/// Records a session in which the operator drives dingo.base forward for 2 s (`serve
+/// --record`, SIGTERM), and returns the file.
+fn record_a_drive(dir: &Path) -> PathBuf {
+    let _ = std::fs::remove_dir_all(dir);
+    let dir_arg = dir.display().to_string();
+    let server = common::Server::start_with(&[
+        "serve",
+        "--config",
+        "config/sim-paper.toml",
+        "--record",
+        &dir_arg,
+    ]);
+    tokio::runtime::Runtime::new()
+        .expect("runtime")
+        .block_on(async {
+            let mut op = common::Operator::connect(&server).await;
+            op.select(1, &["dingo.base"]).await;
+            op.arm_and_drive([0.8, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
+            tokio::time::sleep(Duration::from_secs(2)).await;
+            op.set([0.0; 6], false);
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        });
+    assert!(server.terminate().success(), "serve --record ends cleanly");
+    std::fs::read_dir(dir)
+        .expect("the recording directory")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("a recording")
+}
+
+#[test]
+fn replay_timeline_in_headless_chromium() {
+    let (_one, root, chromium, artifacts) = prepare();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-replay");
+    let file = record_a_drive(&dir);
+    let replay = common::Server::start_replay(&file, &[]);
+    let run = run_node(
+        &root,
+        &chromium,
+        "web/tests/replay.mjs",
+        &[replay.url(""), artifacts.display().to_string()],
+    );
+    drop(replay);
+    run.passed();
+    let _ = std::fs::remove_dir_all(&dir);
 }

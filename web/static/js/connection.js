@@ -1,7 +1,8 @@
 // connection.js — the WebSocket link to the server: role negotiation (operator with the token,
 // or observer), claim/release, automatic reconnection with exponential backoff, ping/pong
 // round-trip measurement, and detection of a silent (stale) connection. Emits DOM events:
-// `status`, `hello`, `state`, `role`, `error`, `pong` (CustomEvent, payload in `detail`).
+// `status`, `hello`, `state`, `role`, `error`, `pong`, `event` and a replay's `playback`
+// (CustomEvent, payload in `detail`).
 
 const PING_EVERY_MS = 1000;
 const STALE_AFTER_MS = 3000;
@@ -162,6 +163,10 @@ export class Connection extends EventTarget {
         if (m.reason === 'taken_over' || m.reason === 'released') this.wantOperator = false;
         if (m.reason === 'claimed') this.wantOperator = true;
         this.emit('role', { role: m.role, reason: m.reason, message: m.message });
+        break;
+      case 'playback':
+      case 'event':
+        this.emit(m.type, m);
         break;
       case 'error':
         this.errors.push({ code: m.code, message: m.message, at: Date.now() });

@@ -1,5 +1,6 @@
 // link.js — the page's side of the WebSocket link that runs in link.worker.js: the same fields
-// and events as a Connection (`status`, `hello`, `state`, `role`, `error`, `pong`), plus
+// and events as a Connection (`status`, `hello`, `state`, `role`, `error`, `pong`, `event`,
+// `playback`), plus
 // `setInput()` for the command stream the worker sends at the server's command rate.
 
 export class Link extends EventTarget {

@@ -51,7 +51,7 @@ function sendCommand(force) {
 
 function start({ token, takeover }) {
   conn = new Connection({ token, takeover });
-  for (const type of ['status', 'hello', 'role', 'error', 'pong']) {
+  for (const type of ['status', 'hello', 'role', 'error', 'pong', 'event', 'playback']) {
     conn.addEventListener(type, (e) => {
       if (type === 'hello') follow(e.detail);
       post('link', snapshot());

@@ -21,6 +21,7 @@ import { rule, setHello } from './rules.js';
 import { strainLevel, strainText, verdict } from './verdict.js';
 import { Feedback } from './feedback.js';
 import { closeBases } from './proximity.js';
+import { Timeline } from './timeline.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -72,6 +73,8 @@ const keyboard = new KeyboardInput({ onAction: (a) => act(a) });
 const input = new InputController({ conn, settings, keyboard, onAction: (a) => act(a) });
 
 const feedback = new Feedback(settings);
+// A replay (hello.replay) gets its timeline; a live console never shows it.
+const timeline = new Timeline(conn);
 
 view.setMode(settings.view);
 // The camera the user moved is remembered per system; a resize re-frames one they did not move.
@@ -167,7 +170,7 @@ function buildHeader() {
   if (uiRole === 'operator') {
     items.push(el('button', { type: 'button', class: 'btn', id: 'btn-settings', 'data-control': 'settings', on: { click: () => settingsPanel?.toggle() } }, 'Settings'));
     items.push(el('button', { type: 'button', class: 'btn', id: 'btn-release', 'data-control': 'release', title: 'Stop operating (become an observer)', on: { click: () => { conn.release(); sessionStorage.removeItem(TOKEN_KEY); } } }, 'Release'));
-  } else if (uiRole === 'observer') {
+  } else if (uiRole === 'observer' && !hello?.replay) {
     items.push(el('button', { type: 'button', class: 'btn btn-primary', id: 'btn-operate', title: 'Ask for the operator role with the token', on: { click: () => showClaim() } }, 'Operate…'));
     if (hello?.server?.observer_estop) {
       items.unshift(el('button', {
@@ -178,7 +181,7 @@ function buildHeader() {
   }
   box.replaceChildren(...items);
   const badge = $('role-badge');
-  setText(badge, uiRole ? uiRole.toUpperCase() : '…');
+  setText(badge, hello?.replay ? 'REPLAY' : uiRole ? uiRole.toUpperCase() : '…');
   badge.dataset.role = uiRole ?? '';
 }
 
@@ -428,7 +431,7 @@ setInterval(() => {
   setText($('observers-pill'), `${state?.clients?.observers ?? 0} watching`);
   const pill = $('conn-pill');
   pill.dataset.status = conn.status;
-  setText(pill, conn.status === 'open' ? 'live' : conn.status === 'connecting' ? 'connecting' : 'reconnecting');
+  setText(pill, conn.status === 'open' ? (hello?.replay ? 'replay' : 'live') : conn.status === 'connecting' ? 'connecting' : 'reconnecting');
   showAlerts();
 }, 250);
 
@@ -437,7 +440,7 @@ window.addEventListener('gamepaddisconnected', (e) => toast(`Gamepad disconnecte
 
 // Handle for tests and for the curious (read-only use).
 window.coopTeleop = {
-  conn, settings, view, world, input, selection,
+  conn, settings, view, world, input, selection, timeline,
   get state() { return state; },
   get hello() { return hello; },
   get role() { return uiRole; },

@@ -1,0 +1,172 @@
+// replay.mjs — the replay page (`coop-teleop replay FILE`) in headless Chromium (playwright-core):
+//   node web/tests/replay.mjs <replay-url> <artifact-dir>
+// Run by `cargo test --test browser` (tests/browser.rs), which records a session in which the
+// operator drives dingo.base forward, then serves it with `coop-teleop replay`. Checks: the
+// timeline shows (with the recorded events marked on it) and the page has no operator controls;
+// play advances the time and moves dingo's base in the 3D view; Space pauses; Home, a click on
+// the seek bar and → seek; at 1440×900, 1280×720, 1024×768 (touch) and 390×844 (touch) nothing
+// overflows and the timeline's controls are on screen, each layout kept as a screenshot. Exits
+// non-zero with a message naming the failed check.
+
+import { chromium } from 'playwright-core';
+import { existsSync, mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+
+const [base, artifacts] = process.argv.slice(2);
+if (!base || !artifacts) {
+  console.error('usage: node web/tests/replay.mjs <replay-url> <artifact-dir>');
+  process.exit(2);
+}
+const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
+if (!existsSync(executablePath)) {
+  console.error(`Chromium not found at ${executablePath}: install it (apt-get install -y chromium) or set CHROMIUM`);
+  process.exit(3);
+}
+mkdirSync(artifacts, { recursive: true });
+
+const started = Date.now();
+const log = (msg) => console.log(`[${((Date.now() - started) / 1000).toFixed(1).padStart(5)} s] ${msg}`);
+let step = 'start';
+function check(cond, msg) { if (!cond) throw new Error(`${step}: ${msg}`); }
+async function until(page, fn, arg, what, timeout = 10000) {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 50 });
+  } catch {
+    throw new Error(`${step}: timed out after ${timeout} ms waiting for ${what}`);
+  }
+}
+const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+const stateTime = (page) => page.evaluate(() => window.coopTeleop.state.time);
+const dingo = (page) => page.evaluate(() => window.coopTeleop.world.units.get('dingo').base.root.position.toArray());
+
+const LAYOUTS = [
+  { width: 1440, height: 900, touch: false },
+  { width: 1280, height: 720, touch: false },
+  { width: 1024, height: 768, touch: true },
+  { width: 390, height: 844, touch: true },
+];
+
+async function open(browser, L, errors) {
+  const context = await browser.newContext({ viewport: { width: L.width, height: L.height }, hasTouch: L.touch, isMobile: L.touch && L.width < 600 });
+  const page = await context.newPage();
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(`${L.width}×${L.height}: ${m.text()}`); });
+  page.on('pageerror', (e) => errors.push(`${L.width}×${L.height}: ${e.message}`));
+  await page.goto(base);
+  await until(page, () => window.coopTeleop?.hello?.replay && window.coopTeleop.state && window.coopTeleop.world.fitted
+    && !document.getElementById('timeline')?.hidden && document.querySelectorAll('.tl-mark').length > 0, null, 'the replay page, its timeline and its event marks');
+  return { context, page };
+}
+
+/** The full walk through the timeline, on the first layout. */
+async function walk(page) {
+  step = 'no operator controls';
+  const controls = await page.evaluate(() => ({
+    deck: document.getElementById('deck').hidden,
+    operate: Boolean(document.getElementById('btn-operate')),
+    estop: Boolean(document.getElementById('btn-observer-estop')),
+    dataControls: document.querySelectorAll('[data-control]').length,
+    badge: document.getElementById('role-badge').textContent.trim(),
+    role: window.coopTeleop.role,
+  }));
+  check(controls.deck && !controls.operate && !controls.estop && controls.dataControls === 0, `controls present: ${JSON.stringify(controls)}`);
+  check(controls.badge === 'REPLAY' && controls.role === 'observer', `badge ${controls.badge}, role ${controls.role}`);
+  const replay = await page.evaluate(() => window.coopTeleop.hello.replay);
+  const marks = await page.$$eval('.tl-mark', (ms) => ms.map((m) => ({ level: m.dataset.level, title: m.title })));
+  check(marks.length === replay.events, `${marks.length} marks for ${replay.events} events`);
+  check(marks.every((m) => /^\d+\.\d s · .+: .+/.test(m.title) && ['info', 'warning', 'error'].includes(m.level)), `mark titles: ${JSON.stringify(marks.slice(0, 3))}`);
+  const colours = await page.$$eval('.tl-mark', (ms) => [...new Set(ms.map((m) => getComputedStyle(m).backgroundColor))]);
+  log(`timeline: ${marks.length} event marks (${colours.length} colour(s)), no operator controls`);
+
+  step = 'paused at the start';
+  const t0 = await stateTime(page);
+  check(Math.abs(t0 - replay.start) < 0.01, `starts at ${t0}, the recording at ${replay.start}`);
+  const p0 = await dingo(page);
+  await page.waitForTimeout(800);
+  check(await stateTime(page) === t0, 'nothing advances before play');
+
+  step = 'play';
+  await page.selectOption('#tl-speed', '4');
+  await page.click('#tl-play');
+  await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.4, 'the time to advance through 40 % of the recording', 8000);
+
+  step = 'Space pauses';
+  await page.keyboard.press('Space');
+  await until(page, () => document.getElementById('tl-play').dataset.playing === 'false', null, 'the pause');
+  const tp = await stateTime(page);
+  check(tp < replay.end - 0.1, `paused before the end (${tp})`);
+  await page.waitForTimeout(700);
+  check(Math.abs(await stateTime(page) - tp) < 0.01, 'paused: the time stays');
+
+  step = 'play on';
+  await page.keyboard.press('Space');
+  await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.9, 'the time to advance through 90 % of the recording', 8000);
+  const shown = await page.$eval('#tl-time', (n) => n.textContent);
+  check(/^\d+\.\d s \/ \d+\.\d s$/.test(shown) && !shown.startsWith('0.0 s'), `time shown: ${shown}`);
+  const p1 = await dingo(page);
+  check(dist(p0, p1) > 0.1, `dingo's base moved ${dist(p0, p1).toFixed(3)} m in the 3D view`);
+  log(`play at 4×, Space pauses (the time stays at ${(tp - replay.start).toFixed(1)} s) and plays on: ${shown}, dingo's base moved ${dist(p0, p1).toFixed(2)} m in the view`);
+
+  step = 'seek';
+  await page.keyboard.press('Home');
+  await until(page, (t) => Math.abs(window.coopTeleop.state.time - t) < 0.01, replay.start, 'Home to seek to the start');
+  check(dist(await dingo(page), p0) < 0.02, 'back at the start, dingo is where it started');
+  const box = await page.$eval('#tl-seek', (n) => { const r = n.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; });
+  await page.mouse.click(box[0] + box[2] * 0.5, box[1] + box[3] / 2);
+  const mid = replay.start + replay.duration / 2;
+  await until(page, (m) => Math.abs(window.coopTeleop.state.time - m.t) < m.tol, { t: mid, tol: replay.duration * 0.08 }, 'a click mid-bar to seek there');
+  const tm = await stateTime(page);
+  await page.keyboard.press('ArrowRight');
+  await until(page, (t) => Math.abs(window.coopTeleop.state.time - (t + 1)) < 0.05, tm, '→ to seek 1 s on');
+  await page.keyboard.press('ArrowLeft');
+  await until(page, (t) => Math.abs(window.coopTeleop.state.time - t) < 0.05, tm, '← to seek 1 s back');
+  log(`seek: Home to ${replay.start.toFixed(2)} s, a click mid-bar to ${(tm - replay.start).toFixed(1)} s, → and ← by 1 s`);
+}
+
+const browser = await chromium.launch({
+  executablePath,
+  headless: true,
+  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+    '--disable-background-networking', '--disable-component-update', '--disable-sync', '--enable-unsafe-swiftshader'],
+});
+let failed = null;
+const errors = [];
+try {
+  for (const [i, L] of LAYOUTS.entries()) {
+    step = `layout ${L.width}×${L.height}`;
+    const { context, page } = await open(browser, L, errors);
+    if (i === 0) await walk(page);
+    step = `layout ${L.width}×${L.height}`;
+    const m = await page.evaluate(() => {
+      const rect = (id) => { const r = document.getElementById(id).getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
+      return {
+        inner: [innerWidth, innerHeight],
+        scroll: [document.documentElement.scrollWidth, document.documentElement.scrollHeight],
+        play: rect('tl-play'), seek: rect('tl-seek'), speed: rect('tl-speed'), time: rect('tl-time'), view: rect('view'),
+      };
+    });
+    const [iw, ih] = m.inner;
+    check(m.scroll[0] <= iw && m.scroll[1] <= ih, `no overflow (page ${m.scroll.join('×')} in ${iw}×${ih})`);
+    for (const k of ['play', 'seek', 'speed', 'time']) {
+      const [l, t, r, b] = m[k];
+      check(l >= 0 && t >= 0 && r <= iw + 0.5 && b <= ih + 0.5 && r - l > 0, `${k} on screen: ${m[k].map(Math.round)}`);
+    }
+    check(m.seek[2] - m.seek[0] >= Math.min(200, iw * 0.5), `the seek bar is wide enough: ${Math.round(m.seek[2] - m.seek[0])} px`);
+    if (L.touch) check(m.play[3] - m.play[1] >= 44 && m.play[2] - m.play[0] >= 44, 'play is a 44 px touch target');
+    const viewH = m.view[3] - m.view[1];
+    check(viewH >= ih * 0.4, `the 3D view keeps ${Math.round((100 * viewH) / ih)} % of the height`);
+    await page.screenshot({ path: join(artifacts, `replay-${L.width}x${L.height}.png`) });
+    log(`${L.width}×${L.height}: no overflow, timeline on screen, view ${Math.round((100 * viewH) / ih)} % of the height`);
+    await context.close();
+  }
+  step = 'console';
+  check(errors.length === 0, `console errors: ${errors.join(' | ')}`);
+} catch (e) {
+  failed = e;
+} finally {
+  await browser.close();
+}
+if (failed) {
+  console.error(failed.message);
+  process.exit(1);
+}
+log('replay page: all checks passed');
