@@ -170,6 +170,18 @@ async fn a_replay_streams_the_recorded_states_follows_its_cursor_and_moves_nothi
     for w in played.windows(2) {
         assert!(time(&w[1]) >= time(&w[0]), "in time order");
     }
+    // 30 Hz of playback time, whatever the speed: states 1/30 s of recording apart.
+    let mut gaps: Vec<f64> = played
+        .windows(2)
+        .map(|w| time(&w[1]) - time(&w[0]))
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
+    let tick = 1.0 / c.hello["control"]["rate_hz"].as_f64().expect("rate");
+    assert!(
+        (median - 1.0 / 30.0).abs() <= tick,
+        "the median gap between streamed states is {median} s"
+    );
     for s in &played {
         let tick = s["tick"].as_u64().expect("tick");
         assert_eq!(s, &recorded[&tick], "state of tick {tick} as recorded");

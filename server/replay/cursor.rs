@@ -21,6 +21,29 @@ pub(crate) struct Passed {
     pub(crate) from: f64,
     /// Where it is now.
     pub(crate) to: f64,
+    /// It reached the end (and paused there).
+    pub(crate) ended: bool,
+}
+
+impl Passed {
+    /// The playback instants passed: `start + k / hz` in `(from, to]`, and `to` itself at the
+    /// end; at most the last `max` of them (a stalled stream catches up, it does not flood).
+    pub(crate) fn instants(&self, start: f64, hz: f64, max: usize) -> Vec<f64> {
+        let k = |t: f64| ((t - start) * hz + 1e-9).floor();
+        let (first, last) = (k(self.from) + 1.0, k(self.to));
+        let mut out: Vec<f64> = Vec::new();
+        let mut i = (last - max as f64 + 1.0).max(first);
+        while i <= last {
+            out.push(start + i / hz);
+            i += 1.0;
+        }
+        if self.ended && out.last().is_none_or(|t| *t < self.to) {
+            out.push(self.to);
+        }
+        let skip = out.len().saturating_sub(max.max(1));
+        out.drain(..skip);
+        out
+    }
 }
 
 impl Cursor {
@@ -66,12 +89,14 @@ impl Cursor {
         }
         let from = self.time;
         self.time = (self.time + real_dt * self.speed).min(self.end);
-        if self.time >= self.end {
+        let ended = self.time >= self.end;
+        if ended {
             self.playing = false;
         }
         Some(Passed {
             from,
             to: self.time,
+            ended,
         })
     }
 
@@ -108,12 +133,51 @@ mod tests {
         assert_eq!(c.advance(0.1), None, "paused: nothing passes");
         c.play();
         let p = c.advance(0.25).expect("playing");
-        assert_eq!((p.from, p.to), (10.0, 10.5));
+        assert_eq!((p.from, p.to, p.ended), (10.0, 10.5, false));
         c.advance(5.0);
         assert_eq!(c.time(), 12.0);
         assert!(!c.status().playing, "the end pauses");
         c.play();
         assert_eq!(c.time(), 10.0, "play at the end starts again");
+    }
+
+    #[test]
+    fn the_instants_passed_are_those_of_the_playback_rate() {
+        let p = Passed {
+            from: 1.0,
+            to: 1.1,
+            ended: false,
+        };
+        let at = p.instants(0.0, 30.0, 100);
+        assert_eq!(at.len(), 3, "{at:?}");
+        assert!((at[0] - 31.0 / 30.0).abs() < 1e-12 && (at[2] - 1.1).abs() < 1e-12);
+        let none = Passed {
+            from: 1.001,
+            to: 1.002,
+            ended: false,
+        };
+        assert!(
+            none.instants(0.0, 30.0, 100).is_empty(),
+            "slow play passes none"
+        );
+        let end = Passed {
+            from: 1.001,
+            to: 1.002,
+            ended: true,
+        };
+        assert_eq!(
+            end.instants(0.0, 30.0, 100),
+            vec![1.002],
+            "the end is shown"
+        );
+        let stall = Passed {
+            from: 0.0,
+            to: 100.0,
+            ended: false,
+        };
+        let at = stall.instants(0.0, 30.0, 10);
+        assert_eq!(at.len(), 10);
+        assert!((at[9] - 100.0).abs() < 1e-9, "the latest are kept: {at:?}");
     }
 
     #[test]

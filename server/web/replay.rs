@@ -3,11 +3,11 @@
 //! end is started, nothing can move anything.
 //!
 //! Every connection is an observer with its own playback cursor ([`crate::replay::cursor`]):
-//! `play`, `pause`, `seek` and `speed` move it; the session streams, at [`FRAME_HZ`] of real
-//! time, the recorded `state` nearest the cursor (in order while playing; the current one twice
-//! a second while paused, so the page knows the link is alive), the recorded events as `event`
-//! frames as the cursor passes them, and a `playback` message with each state and on each
-//! change. A claim, an operator token and every command are refused with `replay`.
+//! `play`, `pause`, `seek` and `speed` move it; the session streams, at [`STREAM_HZ`] of
+//! playback time, the recorded `state` nearest each playback instant (in order while playing;
+//! the current one twice a second while paused, so the page knows the link is alive), the
+//! recorded events as `event` frames as the cursor passes them, and a `playback` message every
+//! frame ([`FRAME_HZ`] of real time) while playing and on each change. A claim, an operator token and every command are refused with `replay`.
 //!
 //! `GET /api/state` is the recording's first state, `GET /api/events` every recorded event,
 //! `GET /healthz` says `"control_loop": "replay"`.
@@ -38,8 +38,12 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
 
-/// States streamed per second of real time while playing.
-pub(crate) const FRAME_HZ: f64 = 30.0;
+/// States streamed per second of playback time (the live broadcast's rate).
+pub(crate) const STREAM_HZ: f64 = 30.0;
+/// The session advances its cursor this often, real time.
+const FRAME_HZ: f64 = 30.0;
+/// Most states one frame sends (10x speed needs 10; a stalled stream skips ahead).
+const MAX_STATES_PER_FRAME: usize = 30;
 /// While paused, the current state is sent again this often.
 const KEEPALIVE: Duration = Duration::from_millis(500);
 /// A connection is pinged this often…
@@ -337,24 +341,42 @@ impl Playback {
         self.next_event = self.app.rec.events.partition_point(|e| e.time < t);
     }
 
-    /// One frame: advance, send the events passed, the state and the cursor.
-    async fn frame(&mut self, real_dt: f64, keepalive: bool) -> bool {
-        match self.cursor.advance(real_dt) {
-            Some(passed) => {
-                while let Some(e) = self.app.rec.events.get(self.next_event)
-                    && e.time <= passed.to
-                {
-                    let m = ServerMessage::Event(e.clone());
-                    self.next_event += 1;
-                    if !self.send_json(&m).await {
-                        return false;
-                    }
-                }
-                self.show(false).await
+    /// Sends the events up to `t` not sent yet.
+    async fn events_until(&mut self, t: f64) -> bool {
+        while let Some(e) = self.app.rec.events.get(self.next_event)
+            && e.time <= t
+        {
+            let m = ServerMessage::Event(e.clone());
+            self.next_event += 1;
+            if !self.send_json(&m).await {
+                return false;
             }
-            None if keepalive => self.show(true).await,
-            None => true,
         }
+        true
+    }
+
+    /// One real-time frame: advance; for each playback instant passed ([`STREAM_HZ`] of
+    /// playback time), the events up to it and the state nearest it; then the cursor.
+    async fn frame(&mut self, real_dt: f64, keepalive: bool) -> bool {
+        let Some(passed) = self.cursor.advance(real_dt) else {
+            return !keepalive || self.show(true).await;
+        };
+        let start = self.app.rec.start();
+        for t in passed.instants(start, STREAM_HZ, MAX_STATES_PER_FRAME) {
+            if !self.events_until(t).await {
+                return false;
+            }
+            let i = self.app.rec.nearest(t);
+            if self.sent != Some(i) {
+                self.sent = Some(i);
+                if let Some(text) = self.state(i)
+                    && !self.send(text).await
+                {
+                    return false;
+                }
+            }
+        }
+        self.events_until(passed.to).await && self.status().await
     }
 
     /// A client message; `Err` is the refusal to send back.
