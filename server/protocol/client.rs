@@ -38,6 +38,9 @@ pub enum ClientMessage {
     Ping(Ping),
     /// Ask for the operator role on this connection.
     Claim(Claim),
+    /// Re-anchor the bases localised by odometry at their configured start poses (drive them
+    /// onto their marks first); refused while anything moves or the deadman is held.
+    AnchorOdometry {},
     /// Give up the operator role (become an observer).
     Release {},
     /// The axes of group-4 object motion.
@@ -118,9 +121,24 @@ pub struct Select {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Ping {
-    /// Anything; echoed in the `pong`.
+    /// The client's mark, echoed in the `pong`: a number (e.g. the send time) or a
+    /// string of at most [`MAX_PING_MARK`] bytes; absent, the pong's `t` is `null`.
     #[serde(default)]
-    pub t: serde_json::Value,
+    pub t: Option<PingMark>,
+}
+
+/// Longest string a `ping`'s `t` may be, bytes.
+pub const MAX_PING_MARK: usize = 64;
+
+/// What a `ping` carries to be echoed: a number or a short string, nothing nested (so that no
+/// part of it escapes the strict decoding, duplicate keys included).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum PingMark {
+    /// A number, e.g. the client's send time (kept as written: an integer stays one).
+    Number(serde_json::Number),
+    /// A short string.
+    Text(String),
 }
 
 /// `claim`: ask for the operator role.
@@ -190,6 +208,7 @@ impl ClientMessage {
             ClientMessage::Reset {} => "reset",
             ClientMessage::Ping(_) => "ping",
             ClientMessage::Claim(_) => "claim",
+            ClientMessage::AnchorOdometry {} => "anchor_odometry",
             ClientMessage::Release {} => "release",
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
@@ -242,6 +261,7 @@ impl ClientMessage {
                 rotation: o.rotation_axes,
             }),
             ClientMessage::Estop {} => Some(Event::Estop),
+            ClientMessage::AnchorOdometry {} => Some(Event::AnchorOdometry),
             ClientMessage::Command(_)
             | ClientMessage::Ping(_)
             | ClientMessage::Claim(_)
@@ -278,6 +298,15 @@ impl ClientMessage {
                     None => Ok(()),
                 }
             }
+            ClientMessage::Ping(Ping {
+                t: Some(PingMark::Text(t)),
+            }) if t.len() > MAX_PING_MARK => Err(ProtocolError::new(
+                "bad_value",
+                format!(
+                    "a ping's `t` may be at most {MAX_PING_MARK} bytes of text; got {}",
+                    t.len()
+                ),
+            )),
             ClientMessage::Seek(Seek { time }) if !time.is_finite() => Err(ProtocolError::new(
                 "bad_value",
                 "`time` (where to seek) must be a finite number of seconds",
@@ -379,7 +408,9 @@ mod tests {
         assert_eq!(
             decode(r#"{"type":"ping","t":12.5}"#),
             Ok(ClientMessage::Ping(Ping {
-                t: serde_json::json!(12.5)
+                t: Some(PingMark::Number(
+                    serde_json::Number::from_f64(12.5).expect("finite")
+                ))
             }))
         );
         assert!(matches!(
@@ -444,6 +475,19 @@ mod tests {
             "bad_message"
         );
         assert_eq!(code(r#"{"type":"estop","type":"reset"}"#), "bad_message");
+        // A ping's mark is a number or a short string: nothing nested escapes the checks.
+        assert_eq!(code(r#"{"type":"ping","t":{"a":1,"a":2}}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"ping","t":[1,2]}"#), "bad_message");
+        assert_eq!(code(r#"{"type":"ping","t":1,"t":2}"#), "bad_message");
+        assert_eq!(
+            code(&format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(65))),
+            "bad_value"
+        );
+        assert!(
+            ClientMessage::decode(&format!(r#"{{"type":"ping","t":"{}"}}"#, "x".repeat(64)))
+                .is_ok()
+        );
+        assert!(ClientMessage::decode(r#"{"type":"ping"}"#).is_ok());
         let msg = ClientMessage::decode(
             r#"{"type":"command","seq":1,"axes":[0,0,0,0,-2,0],"deadman":true}"#,
         )

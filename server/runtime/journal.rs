@@ -13,7 +13,10 @@
 //! base → mount or world → mount, mount → EE, world → object), `/scene`
 //! (`foxglove.SceneUpdate`, 30 Hz: the bases as boxes, the object as a sphere, the EEs and
 //! their targets as small spheres), `/events` (`foxglove.Log`), and the config as an
-//! attachment. The Foxglove app opens it and shows the robots in 3D and plots any field.
+//! attachment. The Foxglove app opens it and shows the robots in 3D and plots any field. The
+//! channel list and the encoders ([`channels`], [`encode_state`], [`encode_tf`],
+//! [`encode_scene`], [`encode_event`]) are shared with the live Foxglove feed
+//! (`crate::foxglove`), so a file and the feed cannot differ.
 
 use super::desk::Desk;
 use super::snapshot::{Snapshot, freeze_state};
@@ -41,7 +44,7 @@ pub(crate) const KEPT_EVENTS: usize = 500;
 /// Uncompressed bytes per MCAP chunk.
 pub(crate) const CHUNK_BYTES: u64 = 256 * 1024;
 /// The scene is written at most this often, Hz.
-const SCENE_HZ: f64 = 30.0;
+pub(crate) const SCENE_HZ: f64 = 30.0;
 
 /// What the journal shares with the rest of the console.
 #[derive(Debug)]
@@ -146,6 +149,7 @@ impl Journal {
             config_text,
             previous: None,
             recorder: None,
+            now: (0, 0.0),
         };
         let thread = std::thread::Builder::new()
             .name("journal".into())
@@ -202,6 +206,8 @@ struct Worker {
     config_text: String,
     previous: Option<Digest>,
     recorder: Option<Recorder>,
+    /// Tick and controller time of the latest snapshot, for events of the journal's own.
+    now: (u64, f64),
 }
 
 impl Worker {
@@ -216,7 +222,7 @@ impl Worker {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
         }
-        self.stop_recording(None);
+        self.stop_recording();
     }
 
     fn control(&mut self, c: Control) {
@@ -237,8 +243,8 @@ impl Worker {
                         self.shared.written.store(0, Ordering::Relaxed);
                         self.recorder = Some(r);
                         self.note(Event {
-                            tick: 0,
-                            time: 0.0,
+                            tick: self.now.0,
+                            time: self.now.1,
                             kind: EventKind::Recording,
                             level: EventLevel::Info,
                             parts: vec![],
@@ -248,8 +254,8 @@ impl Worker {
                     Err(e) => {
                         tracing::error!("cannot record into {}: {e}", dir.display());
                         self.note(Event {
-                            tick: 0,
-                            time: 0.0,
+                            tick: self.now.0,
+                            time: self.now.1,
                             kind: EventKind::Recording,
                             level: EventLevel::Error,
                             parts: vec![],
@@ -258,11 +264,11 @@ impl Worker {
                     }
                 }
             }
-            Control::Stop => self.stop_recording(None),
+            Control::Stop => self.stop_recording(),
         }
     }
 
-    fn stop_recording(&mut self, at: Option<(u64, f64)>) {
+    fn stop_recording(&mut self) {
         let Some(r) = self.recorder.take() else {
             return;
         };
@@ -281,7 +287,7 @@ impl Worker {
             *active = false;
             f.clone_from(&file);
         }
-        let (tick, time) = at.unwrap_or_default();
+        let (tick, time) = self.now;
         self.note(Event {
             tick,
             time,
@@ -312,6 +318,7 @@ impl Worker {
     }
 
     fn tick(&mut self, s: &Snapshot) {
+        self.now = (s.output.tick, s.output.time);
         let digest = Digest::of(&self.system, s);
         if let Some(previous) = self.previous.take() {
             for e in changes(&self.system, &previous, &digest, s) {
@@ -320,20 +327,19 @@ impl Worker {
         }
         self.previous = Some(digest);
         if let Some(r) = self.recorder.as_mut() {
-            let state = ServerMessage::State(s.state(
+            let state = encode_state(
                 &self.system,
-                s.output.tick,
+                s,
                 self.desk.observers(),
                 self.shared.record_state(),
-            ))
-            .to_json();
+            );
             match r.tick(&self.system, s, &state) {
                 Ok(n) => {
                     self.shared.written.fetch_add(n, Ordering::Relaxed);
                 }
                 Err(e) => {
                     tracing::error!("recording failed, stopping it: {e}");
-                    self.stop_recording(Some((s.output.tick, s.output.time)));
+                    self.stop_recording();
                 }
             }
         }
@@ -354,6 +360,7 @@ struct Digest {
     localisation_up: bool,
     operator: Option<u64>,
     strain: StrainLevel,
+    anchors: u64,
 }
 
 impl Digest {
@@ -385,6 +392,7 @@ impl Digest {
                 .as_ref()
                 .map(|o| o.strain_level)
                 .unwrap_or_default(),
+            anchors: s.anchored.count,
         }
     }
 }
@@ -416,6 +424,19 @@ fn changes(system: &System, a: &Digest, b: &Digest, s: &Snapshot) -> Vec<Event> 
                 info.targets.join(", ")
             ),
         );
+    }
+    if a.anchors != b.anchors {
+        let names: Vec<String> = s
+            .anchored
+            .bases
+            .iter()
+            .filter_map(|&j| system.bases.get(j).map(|b| b.id.clone()))
+            .collect();
+        let message = format!(
+            "odometry re-anchored: {} at the start pose(s) of the config",
+            names.join(", ")
+        );
+        push(EventKind::Anchor, EventLevel::Info, names, message);
     }
     if a.deadman != b.deadman {
         let what = if b.deadman { "pressed" } else { "released" };
@@ -582,6 +603,91 @@ fn json_schema<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
 }
 
+/// How every channel's messages are encoded.
+pub(crate) const MESSAGE_ENCODING: &str = "json";
+/// How every channel's schema is written.
+pub(crate) const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// One channel of the recording (and of the live Foxglove feed, which has the same ones).
+#[derive(Clone, Debug)]
+pub(crate) struct ChannelSpec {
+    /// The topic.
+    pub(crate) topic: &'static str,
+    /// The schema's name (Foxglove's well-known names where one fits).
+    pub(crate) schema_name: &'static str,
+    /// The JSON Schema of the messages.
+    pub(crate) schema: Vec<u8>,
+}
+
+/// The channels, in this order: `/coop/state`, `/tf`, `/scene`, `/events`.
+pub(crate) fn channels() -> [ChannelSpec; 4] {
+    let spec = |topic, schema_name, schema| ChannelSpec {
+        topic,
+        schema_name,
+        schema,
+    };
+    [
+        spec(
+            "/coop/state",
+            "coop.State",
+            json_schema::<crate::protocol::state::State<'static>>(),
+        ),
+        spec(
+            "/tf",
+            "foxglove.FrameTransforms",
+            json_schema::<FrameTransforms>(),
+        ),
+        spec(
+            "/scene",
+            "foxglove.SceneUpdate",
+            json_schema::<SceneUpdate>(),
+        ),
+        spec("/events", "foxglove.Log", json_schema::<Log>()),
+    ]
+}
+
+/// A `/coop/state` message: the `state` message of the WebSocket protocol, with the tick as
+/// its sequence number.
+pub(crate) fn encode_state(
+    system: &System,
+    s: &Snapshot,
+    observers: usize,
+    record: RecordState,
+) -> String {
+    ServerMessage::State(s.state(system, s.output.tick, observers, record)).to_json()
+}
+
+/// A `/tf` message (`foxglove.FrameTransforms`).
+pub(crate) fn encode_tf(system: &System, s: &Snapshot) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&transforms(system, s))
+}
+
+/// A `/scene` message (`foxglove.SceneUpdate`).
+pub(crate) fn encode_scene(system: &System, s: &Snapshot) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&scene(system, s))
+}
+
+/// Whether a scene is due at `time` after the last one at `last` (at most [`SCENE_HZ`]).
+pub(crate) fn scene_due(last: Option<f64>, time: f64) -> bool {
+    last.is_none_or(|t| time - t >= 1.0 / SCENE_HZ - 1e-9)
+}
+
+/// An `/events` message (`foxglove.Log`).
+pub(crate) fn encode_event(e: &Event) -> serde_json::Result<Vec<u8>> {
+    serde_json::to_vec(&Log {
+        timestamp: Time::of(e.time),
+        level: match e.level {
+            EventLevel::Info => 2,
+            EventLevel::Warning => 3,
+            EventLevel::Error => 4,
+        },
+        message: e.message.clone(),
+        name: "coop-teleop".into(),
+        file: format!("{:?}", e.kind),
+        line: 0,
+    })
+}
+
 impl Recorder {
     fn create(dir: &Path, config_text: &str) -> Result<Recorder, RecordError> {
         std::fs::create_dir_all(dir)?;
@@ -603,39 +709,12 @@ impl Recorder {
             .profile("")
             .library(concat!("coop-teleop ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))?;
-        fn channel(
-            w: &mut mcap::Writer<BufWriter<File>>,
-            schema: &str,
-            data: &[u8],
-            topic: &str,
-        ) -> mcap::McapResult<u16> {
-            let id = w.add_schema(schema, "jsonschema", data)?;
-            w.add_channel(id, topic, "json", &BTreeMap::new())
+        let mut ids = [0u16; 4];
+        for (id, c) in ids.iter_mut().zip(channels()) {
+            let schema = writer.add_schema(c.schema_name, SCHEMA_ENCODING, &c.schema)?;
+            *id = writer.add_channel(schema, c.topic, MESSAGE_ENCODING, &BTreeMap::new())?;
         }
-        let state = channel(
-            &mut writer,
-            "coop.State",
-            &json_schema::<crate::protocol::state::State<'static>>(),
-            "/coop/state",
-        )?;
-        let tf = channel(
-            &mut writer,
-            "foxglove.FrameTransforms",
-            &json_schema::<FrameTransforms>(),
-            "/tf",
-        )?;
-        let scene = channel(
-            &mut writer,
-            "foxglove.SceneUpdate",
-            &json_schema::<SceneUpdate>(),
-            "/scene",
-        )?;
-        let log = channel(
-            &mut writer,
-            "foxglove.Log",
-            &json_schema::<Log>(),
-            "/events",
-        )?;
+        let [state, tf, scene, log] = ids;
         writer.attach(&mcap::Attachment {
             log_time: 0,
             create_time: 0,
@@ -674,35 +753,18 @@ impl Recorder {
     fn tick(&mut self, system: &System, s: &Snapshot, state: &str) -> Result<u64, RecordError> {
         let time = s.output.time;
         self.write(self.state, time, state.as_bytes())?;
-        let tf = serde_json::to_vec(&transforms(system, s))?;
-        self.write(self.tf, time, &tf)?;
+        self.write(self.tf, time, &encode_tf(system, s)?)?;
         let mut n = 2;
-        if self
-            .last_scene
-            .is_none_or(|t| time - t >= 1.0 / SCENE_HZ - 1e-9)
-        {
+        if scene_due(self.last_scene, time) {
             self.last_scene = Some(time);
-            let scene = serde_json::to_vec(&scene(system, s))?;
-            self.write(self.scene, time, &scene)?;
+            self.write(self.scene, time, &encode_scene(system, s)?)?;
             n += 1;
         }
         Ok(n)
     }
 
     fn event(&mut self, e: &Event) -> Result<(), RecordError> {
-        let log = Log {
-            timestamp: Time::of(e.time),
-            level: match e.level {
-                EventLevel::Info => 2,
-                EventLevel::Warning => 3,
-                EventLevel::Error => 4,
-            },
-            message: e.message.clone(),
-            name: "coop-teleop".into(),
-            file: format!("{:?}", e.kind),
-            line: 0,
-        };
-        let data = serde_json::to_vec(&log)?;
+        let data = encode_event(e)?;
         self.write(self.log, e.time, &data)
     }
 

@@ -52,8 +52,17 @@ async function open(browser, L, errors) {
   page.on('console', (m) => { if (m.type() === 'error') errors.push(`${L.width}×${L.height}: ${m.text()}`); });
   page.on('pageerror', (e) => errors.push(`${L.width}×${L.height}: ${e.message}`));
   await page.goto(base);
-  await until(page, () => window.coopTeleop?.hello?.replay && window.coopTeleop.state && window.coopTeleop.world.fitted
-    && !document.getElementById('timeline')?.hidden && document.querySelectorAll('.tl-mark').length > 0, null, 'the replay page, its timeline and its event marks');
+  const ready = () => ({
+    replay: Boolean(window.coopTeleop?.hello?.replay), state: Boolean(window.coopTeleop?.state),
+    fitted: Boolean(window.coopTeleop?.world?.fitted), timeline: document.getElementById('timeline')?.hidden === false,
+    marks: document.querySelectorAll('.tl-mark').length,
+  });
+  try {
+    await page.waitForFunction(() => window.coopTeleop?.hello?.replay && window.coopTeleop.state && window.coopTeleop.world.fitted
+      && document.getElementById('timeline')?.hidden === false && document.querySelectorAll('.tl-mark').length > 0, null, { timeout: 20000, polling: 100 });
+  } catch {
+    throw new Error(`${step}: the replay page did not get ready in 20 s: ${JSON.stringify(await page.evaluate(ready))}; console: ${errors.join(' | ')}`);
+  }
   return { context, page };
 }
 

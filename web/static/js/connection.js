@@ -1,7 +1,7 @@
 // connection.js — the WebSocket link to the server: role negotiation (operator with the token,
 // or observer), claim/release, automatic reconnection with exponential backoff, ping/pong
 // round-trip measurement, and detection of a silent (stale) connection. Emits DOM events:
-// `status`, `hello`, `state`, `role`, `error`, `pong`, `event` and a replay's `playback`
+// `status`, `hello`, `state`, `event`, `role`, `error`, `pong` and a replay's `playback`
 // (CustomEvent, payload in `detail`).
 
 const PING_EVERY_MS = 1000;
@@ -149,6 +149,9 @@ export class Connection extends EventTarget {
       case 'state':
         this.emit('state', m);
         break;
+      case 'event':
+        this.emit('event', m);
+        break;
       case 'pong': {
         if (typeof m.t === 'number') {
           const rtt = performance.now() - m.t;
@@ -165,8 +168,7 @@ export class Connection extends EventTarget {
         this.emit('role', { role: m.role, reason: m.reason, message: m.message });
         break;
       case 'playback':
-      case 'event':
-        this.emit(m.type, m);
+        this.emit('playback', m);
         break;
       case 'error':
         this.errors.push({ code: m.code, message: m.message, at: Date.now() });

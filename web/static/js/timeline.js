@@ -54,6 +54,8 @@ export class Timeline {
     conn.addEventListener('hello', (e) => this.setHello(e.detail));
     conn.addEventListener('playback', (e) => this.update(e.detail));
     window.addEventListener('keydown', (e) => this.onKey(e), true);
+    // Space on a focused button would click it again on keyup: the timeline owns Space.
+    window.addEventListener('keyup', (e) => { if (this.replay && e.code === 'Space' && !isTyping(e.target)) e.preventDefault(); }, true);
   }
 
   /** Shows the timeline for a replay's hello; hides it for a live one. */
