@@ -27,6 +27,7 @@ pub mod plot;
 pub mod protocol;
 pub mod replay;
 pub mod ros;
+pub(crate) mod rumble;
 pub mod runtime;
 pub mod sets;
 pub(crate) mod sim;

@@ -22,7 +22,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tokio::runtime::Runtime;
 
-const LIMIT: Duration = Duration::from_secs(5);
+/// How long a condition may take to come true (a ceiling, not a timing claim: generous, so
+/// that a loaded CI machine does not fail a test that a quiet one passes in milliseconds).
+const LIMIT: Duration = Duration::from_secs(15);
 
 /// Polls `cond` every few ms until it holds or `limit` passes.
 fn wait_until(limit: Duration, mut cond: impl FnMut() -> bool) -> bool {
@@ -649,8 +651,11 @@ fn odometry_and_localisation_pose_topics() {
     let mut poses = RosPoses::new(&[&robot]);
     // Connected, but odometry is configured and has not arrived: the base link is down.
     assert!(wait_until(LIMIT, || robot.link(clock.now()).up));
+    let says_odometry =
+        |l: &coop_teleop::backend::Link| !l.up && l.detail.to_string().contains("odometry");
+    wait_until(LIMIT, || says_odometry(&base.link(clock.now())));
     let l = base.link(clock.now());
-    assert!(!l.up && l.detail.to_string().contains("odometry"), "{l:?}");
+    assert!(says_odometry(&l), "{l:?}");
     assert!(!poses.link(clock.now()).up);
 
     peer.set_feedback("/odom", odom.to_string());
@@ -732,22 +737,7 @@ fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
 }
 
 fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
-    format!(
-        r#"
-[[unit]]
-id = "{id}"
-[unit.arm]
-world_from_mount = {{ p = [0, {y}, 0] }}
-reach = {{ max_radius = 0.9 }}
-[unit.rosbridge]
-url = "{}"
-ros_version = 2
-ee_target_topic = "/{id}/ee_target"
-ee_pose_topic = "/{id}/ee_pose"
-feedback_timeout_s = 0.5
-"#,
-        peer.url()
-    )
+    common::rosbridge::arm_unit(id, y, peer, "")
 }
 
 #[test]
@@ -801,6 +791,7 @@ fn a_silent_arm_freezes_cooperative_motion() {
                 .map(|(_, a)| ArmFeedback {
                     mount_from_ee: a.ee_pose(),
                     link_ok: a.link(now).up,
+                    gripper: None,
                 })
                 .collect(),
         };

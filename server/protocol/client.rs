@@ -49,6 +49,9 @@ pub enum ClientMessage {
     InputSource(InputSourceChoice),
     /// Start or stop recording the session (to `[record] dir`).
     Record(RecordChoice),
+    /// Close or open an arm's gripper (no deadman needed; refused while the e-stop is
+    /// latched, and opening one that holds the object in a cooperative group).
+    Gripper(GripperChoice),
     /// Replay only: play this connection's cursor (from the start again when at the end).
     Play {},
     /// Replay only: pause this connection's cursor.
@@ -57,6 +60,17 @@ pub enum ClientMessage {
     Seek(Seek),
     /// Replay only: this connection's playback speed.
     Speed(PlaybackSpeed),
+}
+
+/// `gripper`: close (`close: true`) or open the gripper of `arm`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GripperChoice {
+    /// The arm's part id, e.g. `aliengo.arm` (`hello.system.units[].arm.gripper` says which
+    /// arms have one).
+    pub arm: String,
+    /// Close it (true) or open it (false).
+    pub close: bool,
 }
 
 /// Slowest replay speed, times real time.
@@ -213,6 +227,7 @@ impl ClientMessage {
             ClientMessage::Options(_) => "options",
             ClientMessage::InputSource(_) => "input_source",
             ClientMessage::Record(_) => "record",
+            ClientMessage::Gripper(_) => "gripper",
             ClientMessage::Play {} => "play",
             ClientMessage::Pause {} => "pause",
             ClientMessage::Seek(_) => "seek",
@@ -262,6 +277,10 @@ impl ClientMessage {
             }),
             ClientMessage::Estop {} => Some(Event::Estop),
             ClientMessage::AnchorOdometry {} => Some(Event::AnchorOdometry),
+            ClientMessage::Gripper(g) => Some(Event::Gripper {
+                arm: g.arm.clone(),
+                close: g.close,
+            }),
             ClientMessage::Command(_)
             | ClientMessage::Ping(_)
             | ClientMessage::Claim(_)
@@ -305,6 +324,13 @@ impl ClientMessage {
                 format!(
                     "a ping's `t` may be at most {MAX_PING_MARK} bytes of text; got {}",
                     t.len()
+                ),
+            )),
+            ClientMessage::Gripper(g) if g.arm.len() > 100 => Err(ProtocolError::new(
+                "bad_value",
+                format!(
+                    "`arm` is {} bytes long; a part id is at most 100",
+                    g.arm.len()
                 ),
             )),
             ClientMessage::Seek(Seek { time }) if !time.is_finite() => Err(ProtocolError::new(

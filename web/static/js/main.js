@@ -23,6 +23,7 @@ import { strainLevel, strainText, verdict } from './verdict.js';
 import { Feedback } from './feedback.js';
 import { closeBases } from './proximity.js';
 import { Dock } from './dock.js';
+import { GripperButtons, GripperPanel, toggleMessages } from './grippers.js';
 import { Timeline } from './timeline.js';
 
 const $ = (id) => document.getElementById(id);
@@ -58,6 +59,9 @@ let uiRole = null;
 let systemKey = '';
 let parts = new Map();
 let deck = null;
+let gripperButtons = null;
+const gripperPanel = new GripperPanel();
+document.querySelector('.units-section')?.after(gripperPanel.el);
 let settingsPanel = null;
 let busyHint = false;
 let proximity = [];
@@ -103,6 +107,12 @@ function act(action) {
     case 'toggle_axes': {
       const next = state?.options?.rotation_axes === 'world' ? 'local' : 'world';
       if (send({ type: 'options', rotation_axes: next })) toast(`Object rotation axes: ${next === 'local' ? 'object (local)' : 'world'}`, 'info', 2000);
+      break;
+    }
+    case 'gripper': {
+      const messages = toggleMessages(state, hello?.system);
+      if (messages.length === 0) toast('No gripper on the targeted parts', 'info', 2000);
+      for (const m of messages) send(m);
       break;
     }
     case 'speed_up': case 'speed_down':
@@ -235,6 +245,8 @@ function applyRole(role) {
   if (op) {
     deck = new Deck($('deck'), { onAction: act, settings });
     input.setDeck(deck);
+    gripperButtons = new GripperButtons(send);
+    deck.el.querySelector('.deck-actions')?.append(gripperButtons.el);
     settingsPanel = new SettingsPanel($('settings'), { settings, send });
     pendingBar = new PendingBar($('pending'), selection);
     $('deck').hidden = false;
@@ -242,6 +254,7 @@ function applyRole(role) {
   } else {
     deck?.destroy();
     deck = null;
+    gripperButtons = null;
     input.setDeck(null);
     settingsPanel?.destroy();
     settingsPanel = null;
@@ -270,6 +283,7 @@ function setSystem(h) {
   status.setAnchor(h.system, uiRole === 'operator' ? anchorOdometry : null);
   input.start(rule('server.command_rate_hz'));
   setText($('system-name'), h.system.name);
+  gripperPanel.setSystem(h.system);
   document.title = `coop-teleop · ${h.system.name}`;
   parts = new Map();
   for (const u of h.system.units) {
@@ -390,6 +404,8 @@ function onState(s) {
   settingsPanel?.setState(s);
   dock.plots.push(s);
   dock.record.update(s.record);
+  gripperPanel.update(s, hello?.system);
+  gripperButtons?.update(s, hello?.system);
   input.browserSource = s.operator?.source !== 'server_gamepad';
   if (s.mode.group !== onState.group || s.mode.targets.join() !== onState.targets) {
     if (onState.group !== undefined) {
