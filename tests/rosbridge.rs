@@ -651,9 +651,8 @@ fn odometry_and_localisation_pose_topics() {
     let mut poses = RosPoses::new(&[&robot]);
     // Connected, but odometry is configured and has not arrived: the base link is down.
     assert!(wait_until(LIMIT, || robot.link(clock.now()).up));
-    let says_odometry = |l: &coop_teleop::backend::Link| {
-        !l.up && l.detail.to_string().contains("odometry")
-    };
+    let says_odometry =
+        |l: &coop_teleop::backend::Link| !l.up && l.detail.to_string().contains("odometry");
     wait_until(LIMIT, || says_odometry(&base.link(clock.now())));
     let l = base.link(clock.now());
     assert!(says_odometry(&l), "{l:?}");

@@ -24,6 +24,7 @@ import { Feedback } from './feedback.js';
 import { closeBases } from './proximity.js';
 import { Dock } from './dock.js';
 import { GripperButtons, GripperPanel, toggleMessages } from './grippers.js';
+import { Timeline } from './timeline.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'coop-teleop.token';
@@ -79,6 +80,8 @@ const input = new InputController({ conn, settings, keyboard, onAction: (a) => a
 
 const feedback = new Feedback(settings);
 const dock = new Dock($('dock'), send);
+// A replay (hello.replay) gets its timeline; a live console never shows it.
+const timeline = new Timeline(conn);
 
 view.setMode(settings.view);
 // The camera the user moved is remembered per system; a resize re-frames one they did not move.
@@ -185,7 +188,7 @@ function buildHeader() {
   if (uiRole === 'operator') {
     items.push(el('button', { type: 'button', class: 'btn', id: 'btn-settings', 'data-control': 'settings', on: { click: () => settingsPanel?.toggle() } }, 'Settings'));
     items.push(el('button', { type: 'button', class: 'btn', id: 'btn-release', 'data-control': 'release', title: 'Stop operating (become an observer)', on: { click: () => { conn.release(); sessionStorage.removeItem(TOKEN_KEY); } } }, 'Release'));
-  } else if (uiRole === 'observer') {
+  } else if (uiRole === 'observer' && !hello?.replay) {
     items.push(el('button', { type: 'button', class: 'btn btn-primary', id: 'btn-operate', title: 'Ask for the operator role with the token', on: { click: () => showClaim() } }, 'Operate…'));
     if (hello?.server?.observer_estop) {
       items.unshift(el('button', {
@@ -196,7 +199,7 @@ function buildHeader() {
   }
   box.replaceChildren(...items);
   const badge = $('role-badge');
-  setText(badge, uiRole ? uiRole.toUpperCase() : '…');
+  setText(badge, hello?.replay ? 'REPLAY' : uiRole ? uiRole.toUpperCase() : '…');
   badge.dataset.role = uiRole ?? '';
 }
 
@@ -468,7 +471,7 @@ setInterval(() => {
   setText($('observers-pill'), `${state?.clients?.observers ?? 0} watching`);
   const pill = $('conn-pill');
   pill.dataset.status = conn.status;
-  setText(pill, conn.status === 'open' ? 'live' : conn.status === 'connecting' ? 'connecting' : 'reconnecting');
+  setText(pill, conn.status === 'open' ? (hello?.replay ? 'replay' : 'live') : conn.status === 'connecting' ? 'connecting' : 'reconnecting');
   showAlerts();
 }, 250);
 
@@ -477,7 +480,7 @@ window.addEventListener('gamepaddisconnected', (e) => toast(`Gamepad disconnecte
 
 // Handle for tests and for the curious (read-only use).
 window.coopTeleop = {
-  conn, settings, view, world, input, selection, dock,
+  conn, settings, view, world, input, selection, dock, timeline,
   get state() { return state; },
   get hello() { return hello; },
   get role() { return uiRole; },
