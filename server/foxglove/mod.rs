@@ -115,8 +115,8 @@ impl Drop for Feed {
     }
 }
 
-/// A client's slot, given back when its session ends.
-struct Slot(Arc<Hub>);
+/// A client's slot, given back when its session ends (or as soon as its handshake is refused).
+pub(crate) struct Slot(Arc<Hub>);
 
 impl Drop for Slot {
     fn drop(&mut self) {
@@ -158,10 +158,7 @@ async fn accept(
         hub.open.fetch_add(1, Ordering::Relaxed);
         let slot = Slot(Arc::clone(hub));
         let shared = Arc::clone(&shared);
-        tokio::spawn(async move {
-            session::run(tcp, peer, shared).await;
-            drop(slot);
-        });
+        tokio::spawn(session::run(tcp, peer, shared, slot));
     }
 }
 

@@ -91,7 +91,17 @@ fn refusal(status: StatusCode, body: String) -> ErrorResponse {
 }
 
 /// Serves one accepted connection to its end.
-pub(crate) async fn run(tcp: TcpStream, peer: SocketAddr, shared: Arc<Shared>) {
+pub(crate) async fn run(tcp: TcpStream, peer: SocketAddr, shared: Arc<Shared>, slot: super::Slot) {
+    // Held for the whole session; a refused handshake gives it back before its answer goes
+    // out, so that a client that has read the refusal finds the slot free.
+    let slot = std::sync::Mutex::new(Some(slot));
+    let give_back = || {
+        drop(
+            slot.lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .take(),
+        );
+    };
     if let Err(e) = tcp.set_nodelay(true) {
         tracing::debug!("foxglove feed: cannot set TCP_NODELAY: {e}");
     }
@@ -110,6 +120,7 @@ pub(crate) async fn run(tcp: TcpStream, peer: SocketAddr, shared: Arc<Shared>) {
         }
         Err((status, body)) => {
             tracing::warn!("foxglove feed: refused {peer}: {}", body.trim_end());
+            give_back();
             Err(refusal(status, body))
         }
     };

@@ -106,10 +106,19 @@ async function walk(page) {
   const tp = await stateTime(page);
   check(tp < replay.end - 0.1, `paused before the end (${tp})`);
   check(await page.evaluate(() => window.coopTeleop.world.fitted), 'the view framed the robots once their poses came');
-  const p0 = await dingo(page);
   await page.waitForTimeout(700);
   const later = await page.evaluate(() => ({ t: window.coopTeleop.state.time, status: window.coopTeleop.timeline.status }));
   check(Math.abs(later.t - tp) < 0.01, `paused: the time stays (${tp} then ${JSON.stringify(later)})`);
+
+  // Where the pause lands depends on the machine's speed: seek to the recorded drive itself
+  // (its deadman press), so that playing on from there must move dingo's base.
+  step = 'seek to the drive';
+  const pressed = await page.evaluate(async () => (await (await fetch('/api/events')).json()).events
+    .find((e) => e.kind === 'deadman' && /pressed/.test(e.message))?.time);
+  check(typeof pressed === 'number', `the recording has a deadman press (${pressed})`);
+  await page.evaluate((t) => window.coopTeleop.timeline.seekTo(t), pressed);
+  await until(page, (t) => Math.abs(window.coopTeleop.state.time - t) < 0.05, pressed, 'the state at the deadman press');
+  const p0 = await dingo(page);
 
   step = 'play on';
   await page.keyboard.press('Space');
@@ -129,6 +138,8 @@ async function walk(page) {
   await page.mouse.click(box[0] + box[2] * 0.5, box[1] + box[3] / 2);
   const mid = replay.start + replay.duration / 2;
   await until(page, (m) => Math.abs(window.coopTeleop.state.time - m.t) < m.tol, { t: mid, tol: replay.duration * 0.08 }, 'a click mid-bar to seek there');
+  // The cursor the keys step from (the last `playback`) and the state shown agree first.
+  await until(page, () => Math.abs(window.coopTeleop.timeline.status.time - window.coopTeleop.state.time) < 0.01, null, 'the cursor and the shown state to agree after the click');
   const tm = await stateTime(page);
   await page.keyboard.press('ArrowRight');
   await until(page, (t) => Math.abs(window.coopTeleop.state.time - (t + 1)) < 0.05, tm, '→ to seek 1 s on');

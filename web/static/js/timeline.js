@@ -106,6 +106,9 @@ export class Timeline {
     if (!this.replay) return;
     const time = Math.min(this.replay.end, Math.max(this.replay.start, t));
     this.send({ type: 'seek', time });
+    // Until the server's `playback` says so, the cursor is where it was asked to be: a key
+    // pressed right after a click seeks from there, not from the old position.
+    if (this.status) this.status = { ...this.status, time };
     this.showTime(time);
   }
 
