@@ -101,16 +101,9 @@ async fn a_session_is_recorded_to_mcap_and_its_events_are_logged() {
         .await;
     assert_eq!(deadman["message"], "deadman pressed", "{deadman}");
     // …and kept.
-    let (_, body) = http_get(&server, "/api/events").await;
-    let events: Value = serde_json::from_str(&body).expect("events JSON");
-    let kinds: Vec<&str> = events["events"]
-        .as_array()
-        .expect("events")
-        .iter()
-        .filter_map(|e| e["kind"].as_str())
-        .collect();
+    let kinds = event_kinds(&server).await;
     for k in ["recording", "operator", "mode", "deadman"] {
-        assert!(kinds.contains(&k), "no `{k}` event in {kinds:?}");
+        assert!(kinds.iter().any(|x| x == k), "no `{k}` event in {kinds:?}");
     }
     let status = server.terminate();
     assert!(status.success(), "{status}");

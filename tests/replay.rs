@@ -289,16 +289,9 @@ async fn a_replay_streams_the_recorded_states_follows_its_cursor_and_moves_nothi
     let (_, body) = http_get(&server, "/api/state").await;
     let state: Value = serde_json::from_str(&body).expect("state");
     assert_eq!(state, recorded[&first]);
-    let (_, body) = http_get(&server, "/api/events").await;
-    let events: Value = serde_json::from_str(&body).expect("events");
-    let kinds: Vec<&str> = events["events"]
-        .as_array()
-        .expect("events")
-        .iter()
-        .filter_map(|e| e["kind"].as_str())
-        .collect();
+    let kinds = event_kinds(&server).await;
     for k in ["recording", "operator", "mode", "deadman"] {
-        assert!(kinds.contains(&k), "no `{k}` event in {kinds:?}");
+        assert!(kinds.iter().any(|x| x == k), "no `{k}` event in {kinds:?}");
     }
     let (status, page) = http_get(&server, "/").await;
     assert_eq!(status, 200);

@@ -62,11 +62,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     )
     .context("the recorded config does not load")?;
     let bind = args.bind.unwrap_or_else(|| plan.server.bind.clone());
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
+    let runtime = crate::runtime::async_runtime()?;
     runtime.block_on(async move {
         let running = crate::web::replay::start(Arc::clone(&rec), &plan, &bind, args.speed).await?;
         tracing::info!(

@@ -196,13 +196,7 @@ impl Console {
         })
         .context("cannot start the control loop thread")?;
         let tls = tls.map(Tls::new).transpose()?;
-        let listener = tokio::net::TcpListener::bind(bind)
-            .await
-            .with_context(|| format!("cannot listen on {bind}"))?;
-        let addr = listener.local_addr()?;
-        let limits = listener::Limits {
-            max_connections: listener::connection_cap(plan.server.max_connections),
-        };
+        let (listener, addr, limits) = listen(bind, plan.server.max_connections).await?;
         let gamepad =
             crate::gamepad::spawn(&plan.gamepad, Arc::clone(&desk), clock, snap_rx.clone());
         let feed = match foxglove.or_else(|| plan.foxglove.bind.clone()) {
@@ -278,6 +272,32 @@ impl Console {
         let journal = Arc::clone(&self.journal);
         let _ = tokio::task::spawn_blocking(move || journal.join(Duration::from_secs(5))).await;
     }
+}
+
+/// The async runtime the web server (live or replay) runs on: two workers, the loop has its
+/// own thread.
+pub(crate) fn async_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+/// The console's listening socket on `bind`, its address, and the connection cap
+/// (`max_connections`, lowered to what the open-file limit allows).
+pub(crate) async fn listen(
+    bind: &str,
+    max_connections: usize,
+) -> anyhow::Result<(tokio::net::TcpListener, SocketAddr, listener::Limits)> {
+    let listener = tokio::net::TcpListener::bind(bind)
+        .await
+        .with_context(|| format!("cannot listen on {bind}"))?;
+    let addr = listener.local_addr()?;
+    let limits = listener::Limits {
+        max_connections: listener::connection_cap(max_connections),
+    };
+    Ok((listener, addr, limits))
 }
 
 /// Names a self-signed certificate is made for: `localhost`, this machine's name, the bind
@@ -437,11 +457,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         }),
         _ => None,
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
+    let runtime = async_runtime()?;
     runtime.block_on(async move {
         tracing::info!(
             "system `{}` from {source}: {} arm(s), {} base(s)",

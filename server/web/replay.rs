@@ -95,7 +95,6 @@ pub(crate) async fn start(
     bind: &str,
     speed: f64,
 ) -> anyhow::Result<Running> {
-    use anyhow::Context;
     let mut info = ConsoleInfo::new(plan);
     info.replay = Some(ReplayInfo {
         file: rec.name.clone(),
@@ -117,13 +116,8 @@ pub(crate) async fn start(
     let events = serde_json::to_string(&crate::protocol::event::Events {
         events: rec.events.clone(),
     })?;
-    let listener = tokio::net::TcpListener::bind(bind)
-        .await
-        .with_context(|| format!("cannot listen on {bind}"))?;
-    let addr = listener.local_addr()?;
-    let limits = listener::Limits {
-        max_connections: listener::connection_cap(plan.server.max_connections),
-    };
+    let (listener, addr, limits) =
+        crate::runtime::listen(bind, plan.server.max_connections).await?;
     let connections = Arc::new(listener::Registry::default());
     let app = Arc::new(ReplayApp {
         rec,

@@ -186,6 +186,18 @@ impl Drop for Server {
 }
 
 /// Plain HTTP GET (status, body) without pulling in an HTTP client.
+/// The `kind` of every event `/api/events` keeps, oldest first.
+pub async fn event_kinds(server: &Server) -> Vec<String> {
+    let (_, body) = http_get(server, "/api/events").await;
+    let events: Value = serde_json::from_str(&body).expect("events JSON");
+    events["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter_map(|e| e["kind"].as_str().map(String::from))
+        .collect()
+}
+
 pub async fn http_get(server: &Server, path: &str) -> (u16, String) {
     http_get_with(server, path, &[]).await
 }
