@@ -130,7 +130,9 @@ async function walk(page) {
   log(`play at 4×, Space pauses (the time stays at ${(tp - replay.start).toFixed(1)} s) and plays on: ${shown}, dingo's base moved ${dist(p0, p1).toFixed(2)} m in the view`);
 
   step = 'seek';
-  if (await page.evaluate(() => window.coopTeleop.timeline.status.playing)) await page.click('#tl-play');
+  // `pause`, not the toggle: at 4× the cursor may reach the end (and stop) between reading
+  // the status and a click, and the toggle would then start it again.
+  await page.evaluate(() => window.coopTeleop.timeline.send({ type: 'pause' }));
   await until(page, () => document.getElementById('tl-play').dataset.playing === 'false', null, 'the pause before seeking');
   await page.keyboard.press('Home');
   await until(page, (t) => Math.abs(window.coopTeleop.state.time - t) < 0.01, replay.start, 'Home to seek to the start');
