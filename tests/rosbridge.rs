@@ -991,9 +991,12 @@ const MOVING: BaseVelocity = BaseVelocity {
 fn a_mistyped_command_topic_downs_the_base_with_the_reason_and_is_advertised_again() {
     // The driver subscribes /cmd_vel as TwistStamped; the console is told Twist. A ROS 1
     // bridge refuses the advertisement silently.
-    let mut rig = base_rig(Flavour::Ros1, "publish_rate_hz = 50");
-    rig.peer
-        .set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    // The driver is there before the console connects (set first: the console asks for the
+    // type as soon as it is connected, and a loaded machine lets it connect at once).
+    let rt = Runtime::new().expect("runtime");
+    let peer = Peer::start(&rt, Flavour::Ros1);
+    peer.set_graph_type("/cmd_vel", "geometry_msgs/TwistStamped");
+    let mut rig = base_rig_on(rt, peer, Flavour::Ros1, "publish_rate_hz = 50");
     let l = base_link_where(&mut rig, MOVING, |l| {
         !l.up && l.detail.to_string().contains("topic type mismatch")
     });

@@ -69,6 +69,18 @@ async fn observers_see_the_same_stream_and_cannot_command() {
     op.close().await;
 }
 
+/// Releases the deadman (sticks held) and returns the first state that applied the release.
+async fn release(op: &Operator, obs: &mut Client) -> Value {
+    op.set([0.6, 0.0, 0.0, 0.0, 0.0, 0.0], false);
+    let release_seq = op.seq.load(std::sync::atomic::Ordering::SeqCst) + 1;
+    obs.state_where(3.0, "the release applied", |s| {
+        s["operator"]["command_seq"]
+            .as_u64()
+            .is_some_and(|q| q >= release_seq)
+    })
+    .await
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn releasing_the_deadman_and_disconnecting_stop_motion_within_two_ticks() {
     let server = Server::start("config/sim-paper.toml");
@@ -82,15 +94,7 @@ async fn releasing_the_deadman_and_disconnecting_stop_motion_within_two_ticks() 
     .await;
 
     // Release: the first state that applied the release shows everything stopped.
-    op.set([0.6, 0.0, 0.0, 0.0, 0.0, 0.0], false);
-    let release_seq = op.seq.load(std::sync::atomic::Ordering::SeqCst) + 1;
-    let s = obs
-        .state_where(3.0, "the release applied", |s| {
-            s["operator"]["command_seq"]
-                .as_u64()
-                .is_some_and(|q| q >= release_seq)
-        })
-        .await;
+    let s = release(&op, &mut obs).await;
     assert_eq!(s["safety"]["deadman"], false);
     assert!(bases_still(&s), "bases stopped: {}", s["robots"]);
     assert_eq!(s["motion"]["active"], false);
@@ -132,6 +136,85 @@ async fn releasing_the_deadman_and_disconnecting_stop_motion_within_two_ticks() 
         })
         .await;
     assert!(bases_still(&s));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stop_or_a_first_motion_runs_a_tick_at_once_and_no_flood_speeds_the_loop_up() {
+    let server = Server::start("config/sim-paper.toml");
+    let mut op = Operator::connect(&server).await;
+    let mut obs = connect(&server.ws_url("role=observer")).await;
+    let early = |s: &Value| s["loop"]["early_ticks"].as_u64().expect("loop.early_ticks");
+    op.select(1, &["dingo.base"]).await;
+    let before = early(&obs.state().await);
+    op.arm_and_drive([0.6, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
+    let s = obs
+        .state_where(3.0, "the dingo driving", |s| s["motion"]["active"] == true)
+        .await;
+    assert!(
+        early(&s) > before,
+        "the deadman press ran a tick at once: early_ticks {before} -> {}",
+        early(&s)
+    );
+
+    // The release is applied by a tick of its own, one tick after the one it arrived in.
+    let before = early(&s);
+    let s = release(&op, &mut obs).await;
+    assert!(bases_still(&s), "bases stopped: {}", s["robots"]);
+    assert!(
+        early(&s) > before,
+        "the release ran a tick at once: early_ticks {before} -> {}",
+        early(&s)
+    );
+    let arrived = s["operator"]["command_tick"].as_u64().expect("tick");
+    let stopped = s["motion"]["changed_tick"].as_u64().expect("tick");
+    assert!(
+        stopped <= arrived + 1,
+        "stopped at tick {stopped}, release arrived in tick {arrived}"
+    );
+
+    // A flood of edges cannot make the loop run faster than twice its rate: at most one early
+    // tick per period. The sticks leave and return to zero, deadman released: a stop is never
+    // rate limited, so nothing but the loop's own budget bounds these.
+    op.silence();
+    let rate = s["loop"]["rate_hz"].as_f64().expect("rate");
+    let mut seq = op.seq.load(std::sync::atomic::Ordering::SeqCst) + 10;
+    // A state from after the silence (the observer's queue holds older ones).
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let quiet = op.seq.load(std::sync::atomic::Ordering::SeqCst);
+    let first = obs
+        .state_where(3.0, "the last command before the flood", |s| {
+            s["operator"]["command_seq"] == quiet
+        })
+        .await;
+    for k in 0..1000 {
+        seq += 1;
+        let x = if k % 2 == 0 { 0.6 } else { 0.0 };
+        op.client
+            .send(
+                json!({"type": "command", "seq": seq, "axes": [x, 0, 0, 0, 0, 0],
+                         "deadman": false}),
+            )
+            .await;
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let last = obs
+        .state_where(3.0, "the flood's last command", |s| {
+            s["operator"]["command_seq"] == seq
+        })
+        .await;
+    let span = last["time"].as_f64().expect("time") - first["time"].as_f64().expect("time");
+    let ticks = last["tick"].as_u64().expect("tick") - first["tick"].as_u64().expect("tick");
+    let early_ticks = early(&last) - early(&first);
+    assert!(early_ticks > 0, "the flood's edges ran early ticks");
+    assert!(
+        (ticks as f64) <= 2.0 * rate * span + 2.0,
+        "{ticks} ticks in {span:.3} s at {rate} Hz"
+    );
+    assert!(
+        (early_ticks as f64) <= rate * span + 1.0,
+        "{early_ticks} early ticks in {span:.3} s at {rate} Hz"
+    );
+    op.close().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -400,6 +400,10 @@ pub struct LoopStats {
     pub ticks: u64,
     /// Ticks that started more than one period late (then skipped, never bunched).
     pub overruns: u64,
+    /// Of the ticks run, those run at once, ahead of the schedule, for a change that starts or
+    /// stops motion (an e-stop, the deadman, the sticks leaving or returning to zero, the
+    /// operator lost); at most one per period.
+    pub early_ticks: u64,
     /// Longest tick computation so far, milliseconds.
     pub max_tick_ms: f64,
     /// Last tick's computation, milliseconds.

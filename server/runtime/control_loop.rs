@@ -4,11 +4,15 @@
 //! (`try_recv`), advances simulated dynamics, reads feedback and localisation, runs one
 //! [`Controller::step`], sends every base velocity and arm target, and publishes a
 //! [`Snapshot`] (a non-blocking `watch` send). Late ticks are counted and skipped, never
-//! bunched. [`LoopHandle::stop`] makes it send zero velocity to every base and exit.
+//! bunched. Between ticks it sleeps on the desk's [`Wake`](super::wake::Wake): a change that
+//! starts or stops motion runs the next tick at once (at most one such early tick per period)
+//! and the schedule restarts from it. [`LoopHandle::stop`] makes it send zero velocity to every
+//! base and exit.
 
 use super::desk::{Desk, Request};
 use super::journal::JournalSender;
 use super::snapshot::{Anchored, LoopStats, MotionInfo, Snapshot};
+use super::wake::Woke;
 use crate::backend::Clock;
 pub(crate) use crate::backend::{Backends, TickRecord};
 use crate::control::{Controller, Stamped};
@@ -148,6 +152,9 @@ fn ticks(
     let m = controller.system().m();
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let mut next = Instant::now();
+    // When an early tick may next run: one per period at most.
+    let mut early_from = next;
+    let mut early = false;
     let mut stats = LoopStats {
         rate_hz,
         priority: super::timing::request_priority(),
@@ -163,7 +170,8 @@ fn ticks(
     tracing::info!(rate_hz, "control loop started");
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
-        if let Some(late) = lateness.record(started.saturating_duration_since(next)) {
+        // An early tick has no schedule to be late against.
+        if !early && let Some(late) = lateness.record(started.saturating_duration_since(next)) {
             stats.late_p50_ms = late.p50_ms;
             stats.late_p99_ms = late.p99_ms;
             stats.late_max_ms = late.max_ms;
@@ -267,12 +275,18 @@ fn ticks(
         if after > next + period {
             stats.overruns += 1;
             next = after;
-        } else if next > after {
-            std::thread::sleep(next - after);
+        }
+        early = desk.wake().wait(next, early_from) == Woke::Early;
+        if early {
+            let woke = Instant::now();
+            stats.early_ticks += 1;
+            early_from = woke + period;
+            next = woke;
         }
     }
     tracing::info!(
         ticks = stats.ticks,
+        early_ticks = stats.early_ticks,
         overruns = stats.overruns,
         "control loop stopped"
     );

@@ -4,8 +4,10 @@
 //! The loop never waits on a client: it copies the latest command under a short lock and drains
 //! requests with `try_recv`. One operator at a time; a takeover tells the previous one and
 //! demotes them to observer. Every change of operator is stamped with the control tick at which
-//! it happened, so the stream shows how fast motion stopped.
+//! it happened, so the stream shows how fast motion stopped. A change that starts or stops
+//! motion wakes the loop at once ([`Wake`]) rather than waiting for its next scheduled tick.
 
+use super::wake::Wake;
 use crate::control::safety::{OperatorCommand, OperatorInput};
 use crate::control::{Event, EventError};
 use crate::protocol::state::{EstopBy, OperatorInfo};
@@ -109,6 +111,19 @@ pub(crate) struct Desk {
     next_session: AtomicU64,
     sessions: AtomicUsize,
     requests: mpsc::Sender<Request>,
+    /// Wakes the loop for a change that must not wait for the next tick.
+    wake: Wake,
+}
+
+/// True when going from command `old` to `new` can start or stop motion: the deadman pressed
+/// or released, or the sticks leaving or returning to zero. Only such a change wakes the loop
+/// early; a stick merely moving is read at the next scheduled tick.
+fn motion_edge(old: Option<&OperatorCommand>, new: &OperatorCommand) -> bool {
+    let moving = |c: &OperatorCommand| c.axes.iter().any(|a| *a != 0.0);
+    match old {
+        None => new.deadman || moving(new),
+        Some(old) => old.deadman != new.deadman || moving(old) != moving(new),
+    }
 }
 
 /// Why a claim for the operator role was refused.
@@ -134,6 +149,7 @@ impl Desk {
                 next_session: AtomicU64::new(1),
                 sessions: AtomicUsize::new(0),
                 requests: tx,
+                wake: Wake::default(),
             },
             rx,
         )
@@ -141,6 +157,11 @@ impl Desk {
 
     fn state(&self) -> MutexGuard<'_, State> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// What the loop sleeps on between ticks.
+    pub(crate) fn wake(&self) -> &Wake {
+        &self.wake
     }
 
     /// A new session id.
@@ -192,10 +213,16 @@ impl Desk {
             // If their queue is full they will still see the role in the next state.
             let _ = old_notify.try_send(msg.to_json());
         }
+        let replaced = st.operator.is_some();
         st.operator = Some((session, notify));
         st.browser = None;
         st.clock = ClientClock::default();
         st.changed_tick = self.tick();
+        drop(st);
+        if replaced {
+            // The previous operator's motion stops now, not at the next tick.
+            self.wake.notify();
+        }
         Ok(())
     }
 
@@ -206,6 +233,8 @@ impl Desk {
             st.operator = None;
             st.browser = None;
             st.changed_tick = self.tick();
+            drop(st);
+            self.wake.notify();
         }
     }
 
@@ -252,15 +281,19 @@ impl Desk {
         }
         let received = st.clock.sent_at(command.t, now);
         let tick = self.tick();
-        st.browser = Some((
-            OperatorCommand {
-                seq: command.seq,
-                axes: command.axes,
-                deadman: command.deadman,
-                received,
-            },
-            tick,
-        ));
+        let command = OperatorCommand {
+            seq: command.seq,
+            axes: command.axes,
+            deadman: command.deadman,
+            received,
+        };
+        let edge = motion_edge(st.browser.as_ref().map(|(c, _)| c), &command);
+        st.browser = Some((command, tick));
+        let active = st.source == InputSource::Browser;
+        drop(st);
+        if edge && active {
+            self.wake.notify();
+        }
         Ok(())
     }
 
@@ -276,6 +309,8 @@ impl Desk {
             senders.pop_front();
         }
         senders.push_back((n, by));
+        drop(senders);
+        self.wake.notify();
         n
     }
 
@@ -299,7 +334,14 @@ impl Desk {
     /// Stores a command from the server machine's gamepad (ignored unless it is the active source).
     pub(crate) fn gamepad_command(&self, command: OperatorCommand) {
         let tick = self.tick();
-        self.state().gamepad = Some((command, tick));
+        let mut st = self.state();
+        let edge = motion_edge(st.gamepad.as_ref().map(|(c, _)| c), &command);
+        st.gamepad = Some((command, tick));
+        let active = st.source == InputSource::ServerGamepad;
+        drop(st);
+        if edge && active {
+            self.wake.notify();
+        }
     }
 
     /// Records the server gamepad's speed scale (for the UI).
@@ -312,7 +354,12 @@ impl Desk {
         let mut st = self.state();
         st.server_gamepad = present;
         if !present {
+            let driving = st.source == InputSource::ServerGamepad && st.gamepad.is_some();
             st.gamepad = None;
+            drop(st);
+            if driving {
+                self.wake.notify();
+            }
         }
     }
 
@@ -341,6 +388,8 @@ impl Desk {
             st.browser = None;
             st.gamepad = None;
             st.changed_tick = self.tick();
+            drop(st);
+            self.wake.notify();
         }
         Ok(())
     }

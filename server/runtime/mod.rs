@@ -12,6 +12,7 @@ pub(crate) mod desk;
 pub(crate) mod journal;
 pub(crate) mod snapshot;
 mod timing;
+mod wake;
 
 use crate::backend::Clock;
 use crate::config::{self, ConfigError, Plan};

@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
-use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async_with_config};
 
 pub const TOKEN: &str = "test-token-1234";
 type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
@@ -270,7 +270,10 @@ pub struct Client {
 }
 
 pub async fn connect(url: &str) -> Client {
-    let (ws, _) = tokio::time::timeout(Duration::from_secs(10), connect_async(url))
+    // TCP_NODELAY, as browsers set on every WebSocket: without it Nagle holds a command behind
+    // the client's own unacknowledged pong until the server's next state carries the ACK.
+    let connecting = connect_async_with_config(url, None, true);
+    let (ws, _) = tokio::time::timeout(Duration::from_secs(10), connecting)
         .await
         .expect("connect in time")
         .expect("websocket handshake");
