@@ -55,8 +55,9 @@ pub struct LoadtestArgs {
     /// Half-open HTTP connections in the slowloris phase.
     #[arg(long, default_value_t = 200)]
     slowloris: usize,
-    /// Length of each phase's measurement, seconds.
-    #[arg(long, default_value_t = 10.0)]
+    /// Length of each phase's measurement, seconds. 30 s gives 600 round trips per phase: a
+    /// p99 of 200 (10 s) moves with the machine more than with the attack.
+    #[arg(long, default_value_t = 30.0)]
     phase_secs: f64,
     /// The attack phases to run, in this order (quiet runs first and again last, always).
     #[arg(

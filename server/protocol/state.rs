@@ -398,7 +398,8 @@ pub struct LoopStats {
     pub rate_hz: f64,
     /// Ticks run.
     pub ticks: u64,
-    /// Ticks that started more than one period late (then skipped, never bunched).
+    /// Scheduled ticks missed: a tick that wakes more than a period late skips the slots that
+    /// have passed (never running them back to back), and each skipped slot counts.
     pub overruns: u64,
     /// Of the ticks run, those run at once, ahead of the schedule, for a change that starts or
     /// stops motion (an e-stop, the deadman, the sticks leaving or returning to zero, the

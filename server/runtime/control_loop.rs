@@ -171,10 +171,19 @@ fn ticks(
     while !stop.load(Ordering::Relaxed) {
         let started = Instant::now();
         // An early tick has no schedule to be late against.
-        if !early && let Some(late) = lateness.record(started.saturating_duration_since(next)) {
-            stats.late_p50_ms = late.p50_ms;
-            stats.late_p99_ms = late.p99_ms;
-            stats.late_max_ms = late.max_ms;
+        if !early {
+            let late = started.saturating_duration_since(next);
+            if let Some(summary) = lateness.record(late) {
+                stats.late_p50_ms = summary.p50_ms;
+                stats.late_p99_ms = summary.p99_ms;
+                stats.late_max_ms = summary.max_ms;
+            }
+            if late > period {
+                // The slots after this tick's have passed too: they are skipped (each counts),
+                // never run back to back, and the schedule restarts from now.
+                stats.overruns += super::timing::missed_slots(late, period);
+                next = started;
+            }
         }
         let now = clock.now();
         desk.set_tick(stats.ticks + 1);
@@ -270,12 +279,8 @@ fn ticks(
         journal.offer(&snapshot);
         snapshots.send_replace(snapshot);
 
+        // A tick that computes for longer than a period makes the next one late: counted there.
         next += period;
-        let after = Instant::now();
-        if after > next + period {
-            stats.overruns += 1;
-            next = after;
-        }
         early = desk.wake().wait(next, early_from) == Woke::Early;
         if early {
             let woke = Instant::now();

@@ -98,6 +98,8 @@ pub struct Console {
     control: Option<control_loop::LoopHandle>,
     gamepad: Option<crate::gamepad::GamepadHandle>,
     journal: Arc<Journal>,
+    /// Observers' writers run here, not on the main runtime.
+    observer_lane: Option<crate::web::lane::ObserverLane>,
 }
 
 /// How to start a console besides its plan.
@@ -219,6 +221,8 @@ impl Console {
             None => None,
         };
         let registry = Arc::new(listener::Registry::default());
+        let observer_lane = crate::web::lane::ObserverLane::start()
+            .context("cannot start the observers' writer thread")?;
         let app = crate::web::app(
             &plan,
             Arc::clone(&system),
@@ -230,6 +234,7 @@ impl Console {
                 tls: tls.is_some(),
                 connections: Arc::clone(&registry),
                 max_connections: limits.max_connections,
+                observer_lane: observer_lane.handle().clone(),
             },
         );
         let router = crate::web::router(app);
@@ -250,6 +255,7 @@ impl Console {
             control: Some(control),
             gamepad,
             journal,
+            observer_lane: Some(observer_lane),
         })
     }
 
@@ -265,6 +271,8 @@ impl Console {
             // Open WebSockets do not end a graceful shutdown; give it a moment, then move on.
             let _ = tokio::time::timeout(std::time::Duration::from_secs(2), s).await;
         }
+        // Whatever observers' writers are left end with their runtime.
+        drop(self.observer_lane.take());
         drop(self.gamepad.take());
         if let Some(c) = self.control.take() {
             let _ = tokio::task::spawn_blocking(move || c.stop()).await;

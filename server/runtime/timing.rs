@@ -1,6 +1,7 @@
 //! The control loop's timing: how late each tick wakes against its schedule, as percentiles
 //! over a recent window ([`Lateness`]), and the scheduling priority the loop thread asked for
-//! and got ([`request_priority`]).
+//! and got ([`request_priority`]), and how many scheduled ticks a late one missed
+//! ([`missed_slots`]).
 //!
 //! Nothing here allocates after start: the window is a fixed ring, and the percentiles are
 //! recomputed a few times a second in a scratch buffer made once.
@@ -77,6 +78,15 @@ impl Lateness {
     }
 }
 
+/// The scheduled slots a tick that woke `late` has missed: none within a period, then one per
+/// whole period (the loop skips them rather than run them back to back).
+pub(crate) fn missed_slots(late: Duration, period: Duration) -> u64 {
+    if period.is_zero() || late <= period {
+        return 0;
+    }
+    (late.as_nanos() / period.as_nanos()) as u64
+}
+
 /// Asks for real-time scheduling (SCHED_FIFO) for the calling thread and a 1 µs timer slack,
 /// and says what it got; logs it once.
 pub(crate) fn request_priority() -> LoopPriority {
@@ -127,6 +137,24 @@ pub(crate) fn request_priority() -> LoopPriority {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tick_late_by_more_than_a_period_misses_one_slot_per_whole_period() {
+        let ms = |x: u64| Duration::from_micros(x * 100);
+        let period = ms(40); // 4 ms, 250 Hz
+        assert_eq!(missed_slots(ms(0), period), 0);
+        assert_eq!(missed_slots(ms(39), period), 0);
+        assert_eq!(
+            missed_slots(ms(40), period),
+            0,
+            "exactly a period: its slot is now"
+        );
+        assert_eq!(missed_slots(ms(41), period), 1);
+        assert_eq!(missed_slots(ms(79), period), 1);
+        assert_eq!(missed_slots(ms(80), period), 2);
+        assert_eq!(missed_slots(ms(400), period), 10, "a 40 ms stall");
+        assert_eq!(missed_slots(ms(10), Duration::ZERO), 0);
+    }
 
     #[test]
     fn percentiles_cover_the_recent_window_only() {

@@ -11,6 +11,7 @@
 
 mod assets;
 pub(crate) mod guard;
+pub(crate) mod lane;
 pub(crate) mod listener;
 pub(crate) mod replay;
 pub(crate) mod session;
@@ -76,6 +77,8 @@ pub(crate) struct Serving {
     pub connections: Arc<listener::Registry>,
     /// The most it holds.
     pub max_connections: usize,
+    /// Where observers' writers run ([`lane`]).
+    pub observer_lane: tokio::runtime::Handle,
 }
 
 /// Builds the shared state and starts the broadcaster on the current runtime.

@@ -16,7 +16,9 @@
 //! default) an observer's e-stop, the only thing an observer may do. Writes come from the shared
 //! state stream (a bounded queue per client that drops the oldest state) and a small queue of
 //! direct replies; the socket's own write buffer is bounded too, so a client that does not read
-//! (even one flooding WebSocket pings) costs a bounded amount of memory.
+//! (even one flooding WebSocket pings) costs a bounded amount of memory. An observer's writes
+//! run on the observers' lane ([`super::lane`]), the operator's on the main runtime, so that
+//! many observers never delay the operator.
 //!
 //! Liveness: the server pings every connection. The operator is pinged every
 //! [`OPERATOR_PING_EVERY`] and loses the role (motion stops at once) when a ping has gone
@@ -306,7 +308,7 @@ async fn run(socket: WebSocket, q: WsQuery, ip: IpAddr, app: Arc<App>) {
     let states = app.states.subscribe();
     let liveness = Arc::new(Liveness::new());
     let (closing_tx, closing_rx) = watch::channel::<Closing>(None);
-    let writer = tokio::spawn(write_loop(Writer {
+    let writer = tokio::spawn(write_on_its_lane(Writer {
         sink,
         first: messages,
         states,
@@ -316,6 +318,8 @@ async fn run(socket: WebSocket, q: WsQuery, ip: IpAddr, app: Arc<App>) {
         liveness: Arc::clone(&liveness),
         app: Arc::clone(&app),
         id,
+        last_ping: Instant::now(),
+        operator_lane: false,
     }));
     let why = read_loop(stream, id, ip, &app, direct_tx, &liveness).await;
     // Whatever ended the connection, it no longer operates: motion stops at once.
@@ -341,6 +345,10 @@ struct Writer {
     liveness: Arc<Liveness>,
     app: Arc<App>,
     id: u64,
+    /// When the last liveness ping went out.
+    last_ping: Instant,
+    /// Runs on the main runtime (the operator's), not the observers' lane.
+    operator_lane: bool,
 }
 
 impl Writer {
@@ -358,15 +366,48 @@ impl Writer {
     }
 }
 
-async fn write_loop(mut w: Writer) {
+/// Runs the connection's writer on the lane of its role: the operator's on the main runtime
+/// (this task's), an observer's on the observers' lane ([`super::lane`]); it moves when the
+/// role changes (noticed within [`OPERATOR_PING_EVERY`]). Dropping this task ends the writer.
+async fn write_on_its_lane(mut w: Writer) {
+    let main = tokio::runtime::Handle::current();
+    loop {
+        w.operator_lane = w.app.desk.is_operator(w.id);
+        let lane = if w.operator_lane {
+            main.clone()
+        } else {
+            w.app.serving.observer_lane.clone()
+        };
+        let task = lane.spawn(write_loop(w));
+        let guard = AbortOnDrop(task.abort_handle());
+        match task.await {
+            Ok(Some(moving)) => w = moving,
+            // Ended (the connection, or the lane at shutdown).
+            Ok(None) | Err(_) => return,
+        }
+        drop(guard);
+    }
+}
+
+/// Aborts a task when dropped.
+struct AbortOnDrop(tokio::task::AbortHandle);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Writes until the connection ends (`None`) or its role no longer matches its lane (`Some`:
+/// the caller moves it).
+async fn write_loop(mut w: Writer) -> Option<Writer> {
     for m in std::mem::take(&mut w.first) {
         if !w.send(Message::Text(m)).await {
-            return;
+            return None;
         }
     }
     let mut ping = tokio::time::interval(OPERATOR_PING_EVERY);
     ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut last_ping = Instant::now();
     loop {
         let msg = tokio::select! {
             biased;
@@ -376,41 +417,45 @@ async fn write_loop(mut w: Writer) {
                     let frame = CloseFrame { code, reason: reason.into() };
                     let _ = w.send(Message::Close(Some(frame))).await;
                 }
-                return;
+                return None;
             }
             // Before the streams: a busy state stream must not starve the liveness pings.
             _ = ping.tick() => {
-                let every = if w.app.desk.is_operator(w.id) {
+                let operator = w.app.desk.is_operator(w.id);
+                if operator != w.operator_lane {
+                    return Some(w);
+                }
+                let every = if operator {
                     OPERATOR_PING_EVERY
                 } else {
                     PING_EVERY
                 };
-                if last_ping.elapsed() + Duration::from_millis(5) < every {
+                if w.last_ping.elapsed() + Duration::from_millis(5) < every {
                     continue;
                 }
-                last_ping = Instant::now();
+                w.last_ping = Instant::now();
                 w.liveness.pinged();
                 Message::Ping(Vec::new().into())
             }
             d = w.direct.recv() => match d {
                 Some(text) => Message::Text(text.into()),
-                None => return,
+                None => return None,
             },
             e = w.events.recv() => match e {
                 Ok(event) => Message::Text(ServerMessage::Event((*event).clone()).to_json().into()),
                 Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                Err(broadcast::error::RecvError::Closed) => return,
+                Err(broadcast::error::RecvError::Closed) => return None,
             },
             s = w.states.recv() => match s {
                 // The bytes are shared by every client: no copy per connection.
                 Ok(text) => Message::Text(text),
                 Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                Err(broadcast::error::RecvError::Closed) => return,
+                Err(broadcast::error::RecvError::Closed) => return None,
             },
         };
         if !w.send(msg).await {
             let _ = w.sink.close().await;
-            return;
+            return None;
         }
     }
 }
