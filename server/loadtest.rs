@@ -19,6 +19,7 @@ mod phases;
 mod probe;
 mod process;
 mod report;
+mod sleeper;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -162,6 +163,8 @@ async fn run_async(args: &LoadtestArgs) -> anyhow::Result<report::Report> {
         }
     };
     tracing::info!(pid = process.pid, ?server, "load test started");
+    let sleeper = sleeper::Sleeper::start(server.loop_rate_hz.unwrap_or(250.0))
+        .context("cannot start the machine sleeper thread")?;
     let ctx = Ctx {
         target,
         process,
@@ -174,6 +177,7 @@ async fn run_async(args: &LoadtestArgs) -> anyhow::Result<report::Report> {
         rss_capped: Arc::new(AtomicBool::new(false)),
         server: server.clone(),
         baseline_clients: Mutex::new(0),
+        sleeper,
     };
     let mut report = report::Report::new(args, &ctx, server);
     let mut plan = vec![Phase::Quiet];
@@ -227,6 +231,8 @@ struct Ctx {
     server: probe::ServerInfo,
     /// Clients the server counts with only the probe connected (other users, or none).
     baseline_clients: Mutex<u64>,
+    /// The machine's own missed ticks, to read the console's overruns against.
+    sleeper: sleeper::Sleeper,
 }
 
 /// What one phase measured.
@@ -240,6 +246,8 @@ struct Measured {
     rss_peak_at: f64,
     cpu_pct: Option<f64>,
     tool_cpu_pct: Option<f64>,
+    /// Slots this tool's idle sleeper missed at the loop's rate during the phase.
+    machine_missed: u64,
 }
 
 /// What a phase's clients report besides the measurement.
@@ -296,6 +304,7 @@ impl Ctx {
         let cpu0 = self.process.cpu_s();
         let own0 = process::own_cpu_s();
         let rss0 = self.process.rss_mb();
+        let missed0 = self.sleeper.missed();
         let work = async {
             let out = tokio::time::timeout_at(deadline + Duration::from_secs(10), attack).await;
             tokio::time::sleep_until(deadline).await;
@@ -334,6 +343,7 @@ impl Ctx {
             rss_peak_at: peak_at,
             cpu_pct: pct(cpu0, self.process.cpu_s()),
             tool_cpu_pct: pct(own0, process::own_cpu_s()),
+            machine_missed: self.sleeper.missed().saturating_sub(missed0),
         };
         (measured, out)
     }

@@ -46,6 +46,12 @@ fn every_phase_is_measured_and_reported() {
     assert!(report["pid"].as_u64().is_some_and(|p| p > 0), "{report}");
     assert!(report["machine"]["nproc"].as_u64().is_some_and(|n| n >= 1));
     assert_eq!(report["server"]["command_rate_hz"], 50.0);
+    assert!(
+        report["sleeper"]["detail"]
+            .as_str()
+            .is_some_and(|d| !d.is_empty()),
+        "the machine sleeper says what scheduling it got: {report}"
+    );
 
     let quiet = &phases[0];
     assert!(
@@ -67,6 +73,7 @@ fn every_phase_is_measured_and_reported() {
         let name = &p["phase"];
         assert!(p["secs"].as_f64().is_some_and(|s| s >= 1.0), "{name}: {p}");
         assert!(p["overruns"].as_u64().is_some(), "{name}: {p}");
+        assert!(p["machine_missed"].as_u64().is_some(), "{name}: {p}");
         assert!(p["commands_sent"].as_u64().is_some(), "{name}: {p}");
         assert!(p["notes"].as_array().is_some(), "{name}: {p}");
         // Only deadman-released commands: nothing ever moved.

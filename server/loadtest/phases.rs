@@ -340,15 +340,26 @@ async fn ping_flood(
 }
 
 /// Holds a connection it never reads from until `deadline`; returns when the server closed
-/// it, and the connection.
+/// it, and the connection. A client that never reads may never see the close (the server's
+/// FIN waits behind the data it did not read), so `server_let_go` asks the server's side too.
 async fn silent(
     s: TcpStream,
     deadline: TokioInstant,
     t0: Instant,
+    server_let_go: impl Fn() -> bool,
 ) -> (Option<(f64, &'static str)>, TcpStream) {
     while TokioInstant::now() < deadline {
         if let Some(why) = peer_closed(&s) {
             return (Some((since(t0), why)), s);
+        }
+        if server_let_go() {
+            return (
+                Some((
+                    since(t0),
+                    "the server no longer counts it; its close waits behind the unread data",
+                )),
+                s,
+            );
         }
         tokio::time::sleep_until(step(Duration::from_millis(100), deadline).0).await;
     }
@@ -393,7 +404,11 @@ pub(super) async fn stalled(ctx: &Ctx) -> (Measured, Outcome) {
         let idle = async {
             match quiet {
                 Ok((s, _)) => {
-                    let (dropped, s) = silent(s, deadline, t0).await;
+                    // Once the PING flooder is gone, it is the only observer above the quiet
+                    // phase's count.
+                    let baseline = *super::lock(&ctx.baseline_clients);
+                    let gone = || ctx.probe.live().observers.is_some_and(|n| n <= baseline);
+                    let (dropped, s) = silent(s, deadline, t0, gone).await;
                     (Ok(dropped), Some(s))
                 }
                 Err(e) => (Err(format!("{e:#}")), None),
@@ -1018,7 +1033,7 @@ mod tests {
             tokio::time::sleep(Duration::from_millis(200)).await;
             drop(server);
         };
-        let ((dropped, _), ()) = tokio::join!(silent(client, deadline, t0), closer);
+        let ((dropped, _), ()) = tokio::join!(silent(client, deadline, t0, || false), closer);
         let (at, _) = dropped.expect("the close is seen");
         assert!(at < 2.0, "seen after {at} s");
     }

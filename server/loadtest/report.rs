@@ -4,6 +4,7 @@
 use super::probe::{ServerInfo, Window};
 use super::process::Machine;
 use super::{Ctx, LoadtestArgs, Measured, Outcome, Phase};
+use crate::protocol::state::LoopPriority;
 use serde::Serialize;
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -29,6 +30,8 @@ pub(super) struct Report {
     machine: Machine,
     settings: Settings,
     server: ServerInfo,
+    /// The scheduling this tool's machine sleeper got.
+    sleeper: LoopPriority,
     phases: Vec<PhaseReport>,
     /// Why the run stopped early, if it did.
     pub(super) interrupted: Option<String>,
@@ -77,6 +80,8 @@ pub(super) struct PhaseReport {
     states_missed: u64,
     commands_sent: u64,
     overruns: Option<u64>,
+    /// Ticks an idle real-time sleeper in this tool missed at the loop's rate: the machine's.
+    machine_missed: u64,
     ticks: Option<u64>,
     tick_rate_hz: Option<f64>,
     /// The largest value of every numeric `state.loop` field during the phase.
@@ -170,6 +175,7 @@ impl PhaseReport {
             states_missed: missed,
             commands_sent: commands,
             overruns: delta("overruns"),
+            machine_missed: m.machine_missed,
             ticks,
             tick_rate_hz: ticks.map(|t| t as f64 / secs),
             loop_max,
@@ -313,6 +319,7 @@ impl Report {
                 max_rss_mb: args.max_rss_mb,
             },
             server,
+            sleeper: ctx.sleeper.priority,
             phases: Vec::new(),
             interrupted: None,
         }
@@ -380,10 +387,11 @@ impl Report {
             "RTT max ms",
             "states/s",
             "overruns",
+            "machine missed",
             "RSS MB",
             "CPU %",
         ];
-        let rows: Vec<[String; 8]> = self
+        let rows: Vec<[String; 9]> = self
             .phases
             .iter()
             .map(|p| {
@@ -395,6 +403,7 @@ impl Report {
                     with_ratio(p.rtt_ms.map(|x| x.max), None),
                     with_ratio(p.state_rate_hz, r.state_rate),
                     p.overruns.map_or("–".to_string(), |o| o.to_string()),
+                    p.machine_missed.to_string(),
                     with_ratio(p.rss_mb, r.rss),
                     with_ratio(p.cpu_pct, r.cpu),
                 ]
@@ -420,7 +429,11 @@ impl Report {
         for row in &rows {
             out.push_str(&line(row));
         }
-        out.push_str("\nRTT: the operator probe's ping round trip; states/s: states it received; overruns: ticks the loop missed during the phase; RSS: the server's peak resident memory; CPU: the server's, % of one core; (×N): over the quiet phase.\n\nNotes:\n");
+        let _ = write!(
+            out,
+            "\nRTT: the operator probe's ping round trip; states/s: states it received; overruns: ticks the loop missed during the phase; machine missed: ticks an idle sleeper in this tool ({}) missed at the loop's rate meanwhile, what the machine itself missed; RSS: the server's peak resident memory; CPU: the server's, % of one core; (×N): over the quiet phase.\n\nNotes:\n",
+            self.sleeper.detail
+        );
         for p in &self.phases {
             let _ = writeln!(out, "- {}: {}.", p.phase, p.notes.join("; "));
         }

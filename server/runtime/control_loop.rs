@@ -157,7 +157,7 @@ fn ticks(
     let mut early = false;
     let mut stats = LoopStats {
         rate_hz,
-        priority: super::timing::request_priority(),
+        priority: super::timing::request_priority("the control loop"),
         ..LoopStats::default()
     };
     let mut lateness = super::timing::Lateness::new(rate_hz);

@@ -11,7 +11,7 @@ pub(crate) mod control_loop;
 pub(crate) mod desk;
 pub(crate) mod journal;
 pub(crate) mod snapshot;
-mod timing;
+pub(crate) mod timing;
 mod wake;
 
 use crate::backend::Clock;

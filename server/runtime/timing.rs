@@ -88,8 +88,8 @@ pub(crate) fn missed_slots(late: Duration, period: Duration) -> u64 {
 }
 
 /// Asks for real-time scheduling (SCHED_FIFO) for the calling thread and a 1 µs timer slack,
-/// and says what it got; logs it once.
-pub(crate) fn request_priority() -> LoopPriority {
+/// and says what it got; logs it, naming the thread as `what`.
+pub(crate) fn request_priority(what: &str) -> LoopPriority {
     #[cfg(target_os = "linux")]
     {
         // A finer timer slack makes the sleeps end when asked (the default is 50 µs).
@@ -106,7 +106,7 @@ pub(crate) fn request_priority() -> LoopPriority {
         // calling thread.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if r == 0 {
-            tracing::info!("control loop runs at real-time priority (SCHED_FIFO {PRIORITY})");
+            tracing::info!("{what} runs at real-time priority (SCHED_FIFO {PRIORITY})");
             return LoopPriority {
                 real_time: true,
                 detail: GRANTED,
@@ -119,7 +119,7 @@ pub(crate) fn request_priority() -> LoopPriority {
             }
             _ => "SCHED_FIFO refused by the system",
         };
-        tracing::warn!("control loop runs at normal priority: {why}");
+        tracing::warn!("{what} runs at normal priority: {why}");
         LoopPriority {
             real_time: false,
             detail: why,
