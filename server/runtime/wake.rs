@@ -7,7 +7,8 @@
 //! instead of at its scheduled time. The schedule then restarts from that tick.
 //!
 //! Early ticks are bounded: at most one per period (the caller passes when the next one may
-//! run), so no client can make the loop run faster than twice its rate. The loop stays
+//! run), so no client can make the loop run faster than twice its rate. A notification that
+//! finds the scheduled tick already due (a loop running late) is served by that tick. The loop stays
 //! deterministic given its inputs: every tick's time is passed into the core and recorded.
 
 use std::sync::{Condvar, Mutex, PoisonError};
