@@ -94,9 +94,11 @@ async function walk(page) {
   check(await stateTime(page) === t0, 'nothing advances before play');
 
   step = 'play';
-  await page.selectOption('#tl-speed', '4');
+  // At 1×, so that the pause lands well before the end even on a loaded machine (at 4× the
+  // last 60 % of a short recording took 0.6 s, less than a busy machine took to press Space).
+  await page.selectOption('#tl-speed', '1');
   await page.click('#tl-play');
-  await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.4, 'the time to advance through 40 % of the recording', 8000);
+  await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.3, 'the time to advance through 30 % of the recording', 8000);
 
   step = 'Space pauses';
   await page.keyboard.press('Space');
@@ -121,13 +123,14 @@ async function walk(page) {
   const p0 = await dingo(page);
 
   step = 'play on';
+  await page.selectOption('#tl-speed', '4');
   await page.keyboard.press('Space');
   await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.9, 'the time to advance through 90 % of the recording', 8000);
   const shown = await page.$eval('#tl-time', (n) => n.textContent);
   check(/^\d+\.\d s \/ \d+\.\d s$/.test(shown) && !shown.startsWith('0.0 s'), `time shown: ${shown}`);
   const p1 = await dingo(page);
   check(dist(p0, p1) > 0.05, `dingo's base moved ${dist(p0, p1).toFixed(3)} m in the 3D view`);
-  log(`play at 4×, Space pauses (the time stays at ${(tp - replay.start).toFixed(1)} s) and plays on: ${shown}, dingo's base moved ${dist(p0, p1).toFixed(2)} m in the view`);
+  log(`play at 1×, Space pauses (the time stays at ${(tp - replay.start).toFixed(1)} s), plays on at 4×: ${shown}, dingo's base moved ${dist(p0, p1).toFixed(2)} m in the view`);
 
   step = 'seek';
   // `pause`, not the toggle: at 4× the cursor may reach the end (and stop) between reading
