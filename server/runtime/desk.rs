@@ -574,6 +574,63 @@ mod tests {
     }
 
     #[test]
+    fn only_a_change_that_can_start_or_stop_motion_is_an_edge() {
+        let c = |deadman: bool, x: f64| OperatorCommand {
+            seq: 1,
+            axes: [x, 0.0, 0.0, 0.0, 0.0, 0.0],
+            deadman,
+            received: 0.0,
+        };
+        assert!(
+            !motion_edge(None, &c(false, 0.0)),
+            "a first release at rest"
+        );
+        assert!(motion_edge(None, &c(true, 0.0)), "a first press");
+        assert!(motion_edge(None, &c(false, 0.5)), "a first stick");
+        assert!(
+            !motion_edge(Some(&c(true, 0.5)), &c(true, -0.3)),
+            "a stick moving"
+        );
+        assert!(
+            motion_edge(Some(&c(true, 0.5)), &c(false, 0.5)),
+            "a release"
+        );
+        assert!(
+            motion_edge(Some(&c(true, 0.5)), &c(true, 0.0)),
+            "sticks back to zero"
+        );
+        assert!(motion_edge(Some(&c(false, 0.0)), &c(true, 0.0)), "a press");
+    }
+
+    #[test]
+    fn edges_stops_and_losing_the_operator_wake_the_loop() {
+        use crate::runtime::wake::Woke;
+        use std::time::{Duration, Instant};
+        let (desk, _rx) = Desk::new("t".into());
+        // Pending: returns at once; nothing pending: sleeps to its (near) schedule.
+        let woken = |desk: &Desk| {
+            let now = Instant::now();
+            desk.wake().wait(now + Duration::from_millis(5), now) == Woke::Early
+        };
+        let (tx, _r) = mpsc::channel(4);
+        desk.claim(1, "t", false, tx).expect("claim");
+        assert!(!woken(&desk), "a first claim moves nothing");
+        desk.browser_command(1, &command(1, true, None), 0.0)
+            .expect("press");
+        assert!(woken(&desk), "the press");
+        desk.browser_command(1, &command(2, true, None), 0.01)
+            .expect("held");
+        assert!(!woken(&desk), "the same press again");
+        desk.browser_command(1, &command(3, false, None), 0.02)
+            .expect("release");
+        assert!(woken(&desk), "the release");
+        desk.request_stop(EstopBy::session(1, true));
+        assert!(woken(&desk), "an e-stop");
+        desk.release(1);
+        assert!(woken(&desk), "the operator gone");
+    }
+
+    #[test]
     fn an_older_seq_never_overrides_a_newer_one() {
         let (desk, _rx) = Desk::new("t".into());
         let (tx, _r) = mpsc::channel(4);
