@@ -294,14 +294,7 @@ fn web_console_in_headless_chromium() {
 /// --record`, SIGTERM), and returns the file.
 fn record_a_drive(dir: &Path) -> PathBuf {
     let _ = std::fs::remove_dir_all(dir);
-    let dir_arg = dir.display().to_string();
-    let server = common::Server::start_with(&[
-        "serve",
-        "--config",
-        "config/sim-paper.toml",
-        "--record",
-        &dir_arg,
-    ]);
+    let server = common::Server::start_recording(dir);
     tokio::runtime::Runtime::new()
         .expect("runtime")
         .block_on(async {
@@ -313,12 +306,7 @@ fn record_a_drive(dir: &Path) -> PathBuf {
             tokio::time::sleep(Duration::from_millis(500)).await;
         });
     assert!(server.terminate().success(), "serve --record ends cleanly");
-    std::fs::read_dir(dir)
-        .expect("the recording directory")
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("a recording")
+    common::the_recording(dir)
 }
 
 #[test]

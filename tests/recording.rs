@@ -24,30 +24,13 @@ fn temp_dir(name: &str) -> PathBuf {
 
 /// The paper's simulation recording into `dir` from the start, and an observer of it.
 async fn record_into(dir: &Path) -> (Server, Client) {
-    let dir_arg = dir.display().to_string();
-    let server = Server::start_with(&[
-        "serve",
-        "--config",
-        "config/sim-paper.toml",
-        "--record",
-        &dir_arg,
-    ]);
+    let server = Server::start_recording(dir);
     let watcher = connect(&server.ws_url("role=observer")).await;
     (server, watcher)
 }
 
-fn the_path(dir: &Path) -> PathBuf {
-    let entries: Vec<_> = std::fs::read_dir(dir)
-        .expect("the recording directory exists")
-        .filter_map(Result::ok)
-        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    assert_eq!(entries.len(), 1, "one recording in {}", dir.display());
-    entries[0].path()
-}
-
 fn the_file(dir: &Path) -> Vec<u8> {
-    std::fs::read(the_path(dir)).expect("read the recording")
+    std::fs::read(the_recording(dir)).expect("read the recording")
 }
 
 /// Messages per topic, read as far as the file goes.
@@ -165,7 +148,7 @@ async fn a_session_is_recorded_to_mcap_and_its_events_are_logged() {
             .any(|(n, len)| n == "config.toml" && *len > 100),
         "{attachments:?}"
     );
-    python_reads_it_back(&the_path(&dir), &streamed);
+    python_reads_it_back(&the_recording(&dir), &streamed);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

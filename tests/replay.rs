@@ -42,14 +42,7 @@ async fn drive(op: &mut Operator, axes: [f64; 6], secs: f64) {
 async fn record_session() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("coop-replay-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let dir_arg = dir.display().to_string();
-    let server = Server::start_with(&[
-        "serve",
-        "--config",
-        "config/sim-paper.toml",
-        "--record",
-        &dir_arg,
-    ]);
+    let server = Server::start_recording(&dir);
     let mut op = Operator::connect(&server).await;
     // A live console refuses the replay's controls.
     op.client.send(json!({"type": "seek", "time": 1.0})).await;
@@ -68,12 +61,7 @@ async fn record_session() -> PathBuf {
     drive(&mut op, [0.5, 0.0, 0.0, 0.0, 0.0, 0.3], 1.5).await;
     let status = server.terminate();
     assert!(status.success(), "{status}");
-    std::fs::read_dir(&dir)
-        .expect("the recording directory")
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("a recording")
+    the_recording(&dir)
 }
 
 /// The recorded states, by tick.

@@ -34,6 +34,18 @@ impl Server {
         Server::start_with(&["serve", "--config", config])
     }
 
+    /// The paper's simulation, recording into `dir` from the start (`serve --record`).
+    pub fn start_recording(dir: &std::path::Path) -> Server {
+        let dir_arg = dir.display().to_string();
+        Server::start_with(&[
+            "serve",
+            "--config",
+            "config/sim-paper.toml",
+            "--record",
+            &dir_arg,
+        ])
+    }
+
     /// Starts the binary with these arguments plus a free port and the test token.
     pub fn start_with(args: &[&str]) -> Server {
         Server::start_limited(args, None)
@@ -575,6 +587,18 @@ impl Operator {
 }
 
 /// Position `[x, y, z]` from a JSON array.
+/// The one recording (`.mcap`) in `dir`.
+pub fn the_recording(dir: &std::path::Path) -> std::path::PathBuf {
+    let files: Vec<_> = std::fs::read_dir(dir)
+        .expect("the recording directory exists")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "one recording in {}", dir.display());
+    files[0].clone()
+}
+
 pub fn p3(v: &Value) -> [f64; 3] {
     let a = v.as_array().unwrap_or_else(|| panic!("not an array: {v}"));
     [0, 1, 2].map(|i| a[i].as_f64().expect("number"))
