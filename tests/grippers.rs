@@ -24,7 +24,12 @@ async fn close_and_open_reach_the_simulator_and_the_mode_rule_holds() {
     {
         assert_eq!(unit["arm"]["gripper"], true, "hello says it has a gripper");
     }
-    let s = op.client.state().await;
+    // The first tick's state: the one served before it (tick 0) has read no feedback yet, so
+    // it honestly says "unknown".
+    let s = op
+        .client
+        .state_where(3.0, "the first tick", |s| s["tick"].as_u64() >= Some(1))
+        .await;
     assert_eq!(gripper(&s, 0)["state"], "open");
     assert_eq!(gripper(&s, 0)["commanded"], Value::Null);
 
