@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::rosbridge::{Flavour, Peer};
+use common::rosbridge::{Flavour, Peer, ideal_arm};
 use common::*;
 use serde_json::{Value, json};
 use tokio::runtime::Runtime;
@@ -116,16 +116,6 @@ async fn close_and_open_reach_the_simulator_and_the_mode_rule_holds() {
 
 fn ros_gripper_arm(id: &str, y: f64, peer: &Peer, gripper: &str) -> String {
     common::rosbridge::arm_unit(id, y, peer, &format!("[unit.arm.gripper]\n{gripper}"))
-}
-
-/// Makes `peer` an ideal arm for unit `id` (its EE reports the last target).
-fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
-    let frame = format!("{id}_arm_mount");
-    let msg = json!({"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame},
-        "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
-                 "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}});
-    peer.set_feedback(&format!("/{id}/ee_pose"), msg.to_string());
-    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
 }
 
 fn published(peer: &Peer, topic: &str) -> Vec<Value> {

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::rosbridge::{Flavour, Peer, Rec, TICK};
+use common::rosbridge::{Flavour, Peer, Rec, TICK, ideal_arm, odometry_unit, pose_json};
 use coop_teleop::backend::{Clock, Manipulator, MobileBase, PoseSource};
 use coop_teleop::config::RobotPlan;
 use coop_teleop::control::safety::{OperatorCommand, OperatorInput};
@@ -72,19 +72,6 @@ fn target() -> Iso {
         Translation3::new(0.45, -0.05, 0.3),
         rotation_rpy(0.0, 0.3, 0.2),
     )
-}
-
-fn pose_json(flavour: Flavour, frame: &str, p: [f64; 3], q: [f64; 4]) -> String {
-    let stamp = match flavour {
-        Flavour::Ros1 => json!({"secs": 1, "nsecs": 0}),
-        Flavour::Ros2 => json!({"sec": 1, "nanosec": 0}),
-    };
-    json!({
-        "header": {"stamp": stamp, "frame_id": frame},
-        "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
-                 "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
-    })
-    .to_string()
 }
 
 fn first_index(log: &[Rec], session: usize, op: &str, topic: &str) -> Option<usize> {
@@ -724,18 +711,6 @@ fn peer_pair(rt: &Runtime, flavour: Flavour) -> [Peer; 2] {
     [Peer::start(rt, flavour), Peer::start(rt, flavour)]
 }
 
-/// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame and
-/// then reports the last target it received.
-fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
-    let frame = format!("{id}_arm_mount");
-    let identity = [0.0, 0.0, 0.0, 1.0];
-    peer.set_feedback(
-        &format!("/{id}/ee_pose"),
-        pose_json(peer.flavour, &frame, p, identity),
-    );
-    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
-}
-
 fn arm_unit(id: &str, y: f64, peer: &Peer) -> String {
     common::rosbridge::arm_unit(id, y, peer, "")
 }
@@ -1330,31 +1305,6 @@ fn wss_bridges_are_dialled_with_tls_and_the_configured_ca() {
     );
     assert!(base.link(clock.now()).up);
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// A mobile manipulator on its own bridge, localised by its odometry from `start`.
-fn odometry_unit(id: &str, start_y: f64, peer: &Peer) -> String {
-    format!(
-        r#"
-[[unit]]
-id = "{id}"
-[unit.base]
-kind = "holonomic"
-[unit.arm]
-base_from_mount = {{ p = [0.2, 0, 0.3] }}
-reach = {{ max_radius = 0.9 }}
-[unit.rosbridge]
-url = "{}"
-ros_version = 1
-cmd_vel_topic = "/{id}/cmd_vel"
-ee_target_topic = "/{id}/ee_target"
-ee_pose_topic = "/{id}/ee_pose"
-odom_topic = "/{id}/odom"
-localise_from = "odometry"
-odom_start = {{ p = [0, {start_y}, 0] }}
-"#,
-        peer.url()
-    )
 }
 
 /// The paper's future work: no motion capture. Two mobile manipulators localised by their

@@ -482,3 +482,58 @@ feedback_timeout_s = 0.5
         peer.url()
     )
 }
+
+/// A `geometry_msgs/PoseStamped` as `flavour`'s bridge sends it (its stamp fields), in `frame`.
+#[allow(dead_code)]
+pub fn pose_json(flavour: Flavour, frame: &str, p: [f64; 3], q: [f64; 4]) -> String {
+    let stamp = match flavour {
+        Flavour::Ros1 => json!({"secs": 1, "nsecs": 0}),
+        Flavour::Ros2 => json!({"sec": 1, "nanosec": 0}),
+    };
+    json!({
+        "header": {"stamp": stamp, "frame_id": frame},
+        "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
+                 "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
+    })
+    .to_string()
+}
+
+/// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame
+/// (`<id>_arm_mount`) and then reports the last target it received.
+#[allow(dead_code)]
+pub fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
+    let frame = format!("{id}_arm_mount");
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    peer.set_feedback(
+        &format!("/{id}/ee_pose"),
+        pose_json(peer.flavour, &frame, p, identity),
+    );
+    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+}
+
+/// A holonomic mobile manipulator `id` on its own ROS 1 bridge `peer`, localised by its
+/// odometry (`/<id>/odom`) from the start pose (0, `start_y`, 0).
+#[allow(dead_code)]
+pub fn odometry_unit(id: &str, start_y: f64, peer: &Peer) -> String {
+    format!(
+        r#"
+[[unit]]
+id = "{id}"
+[unit.base]
+kind = "holonomic"
+[unit.arm]
+base_from_mount = {{ p = [0.2, 0, 0.3] }}
+reach = {{ max_radius = 0.9 }}
+[unit.rosbridge]
+url = "{}"
+ros_version = 1
+cmd_vel_topic = "/{id}/cmd_vel"
+ee_target_topic = "/{id}/ee_target"
+ee_pose_topic = "/{id}/ee_pose"
+odom_topic = "/{id}/odom"
+localise_from = "odometry"
+odom_start = {{ p = [0, {start_y}, 0] }}
+"#,
+        peer.url()
+    )
+}
