@@ -13,29 +13,17 @@
 // dragged with the mouse and with two touch points; state is read from the page's own stream
 // and from raw WebSockets. Exits non-zero with a message naming the failed check.
 
-import { chromium } from 'playwright-core';
-import { existsSync, mkdirSync, writeFileSync } from 'node:fs';
+import { writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
+import { Harness, dist, sleep } from './harness.mjs';
 import { panelChecks, panelLayout } from './panel.mjs';
 
-const [base, token, artifacts, tunedBase, tunedJson, mortalBase, mortalPid, recordDir] = process.argv.slice(2);
-if (!base || !token || !artifacts || !tunedBase || !tunedJson || !mortalBase || !mortalPid || !recordDir) {
-  console.error('usage: node web/tests/browser.mjs <base-url> <operator-token> <artifact-dir> <tuned-url> <tuned-json> <mortal-url> <mortal-pid> <record-dir>');
-  process.exit(2);
-}
+const h = new Harness('web/tests/browser.mjs', ['base-url', 'operator-token', 'artifact-dir', 'tuned-url', 'tuned-json', 'mortal-url', 'mortal-pid', 'record-dir']);
+const [base, token, artifactDir, tunedBase, tunedJson, mortalBase, mortalPid, recordDir] = h.args;
+const artifacts = h.artifacts(artifactDir);
 const tuned = JSON.parse(tunedJson);
-const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
-if (!existsSync(executablePath)) {
-  console.error(`Chromium not found at ${executablePath}: install it (apt-get install -y chromium) or set CHROMIUM`);
-  process.exit(3);
-}
-mkdirSync(artifacts, { recursive: true });
-
-const started = Date.now();
-const log = (msg) => console.log(`[${((Date.now() - started) / 1000).toFixed(1).padStart(5)} s] ${msg}`);
-let step = 'start';
-function check(cond, msg) { if (!cond) throw new Error(`${step}: ${msg}`); }
+const { log, check, until } = h;
 
 // --- an emulated standard gamepad (17 buttons, 4 axes), controlled through window.__pad
 function gamepadInit() {
@@ -122,16 +110,7 @@ function imageStats(img) {
 
 // --- page helpers
 const S = (page) => page.evaluate(() => window.coopTeleop?.state ?? null);
-async function until(page, fn, arg, what, timeout = 8000) {
-  try {
-    await page.waitForFunction(fn, arg, { timeout, polling: 50 });
-  } catch (e) {
-    throw new Error(`${step}: timed out after ${timeout} ms waiting for ${what}`);
-  }
-}
 const text = (page, sel) => page.$eval(sel, (n) => n.textContent.trim());
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
 async function tap(page, i, ms = 120) {
   await page.evaluate((b) => window.__pad.button(b, true), i);
   await sleep(ms);
@@ -173,7 +152,7 @@ function watchConsole(page, name) {
  */
 /** The gripper button (over the 3D view) opens and closes the targeted arm's gripper; the state and the view follow. */
 async function gripperDeck(page) {
-  step = 'grippers: the deck button, the state and the jaws drawn';
+  h.step = 'grippers: the deck button, the state and the jaws drawn';
   await page.keyboard.press('Digit1');
   await until(page, () => window.coopTeleop.state.mode.group === 1 && window.coopTeleop.state.mode.targets.join() === 'husky.arm', null, 'group 1 on husky.arm');
   const sel = '#gripper-buttons button[data-arm="husky.arm"]';
@@ -199,10 +178,10 @@ async function gripperDeck(page) {
 
 async function tunedChecks() {
   const ctx = await browser.newContext({ viewport: { width: 1280, height: 860 } });
-  step = 'tuned console: load and connect';
+  h.step = 'tuned console: load and connect';
   const page = await operate(ctx, tunedBase, 'tuned operator');
-  const h = await page.evaluate(() => window.coopTeleop.hello);
-  const said = { watchdog_s: h.control.watchdog_s, command_rate_hz: h.server.command_rate_hz, warn_m: h.control.strain.warn_m, freeze_m: h.control.strain.freeze_m };
+  const hello = await page.evaluate(() => window.coopTeleop.hello);
+  const said = { watchdog_s: hello.control.watchdog_s, command_rate_hz: hello.server.command_rate_hz, warn_m: hello.control.strain.warn_m, freeze_m: hello.control.strain.freeze_m };
   check(Object.entries(tuned).every(([k, v]) => said[k] === v), `its hello carries the tuned settings ${tunedJson} (got ${JSON.stringify(said)})`);
   await tunedRate(page);
   await tunedWatchdog(page);
@@ -212,7 +191,7 @@ async function tunedChecks() {
 }
 
 async function tunedRate(page) {
-  step = 'tuned console: commands at its command rate';
+  h.step = 'tuned console: commands at its command rate';
   const rate = tuned.command_rate_hz;
   const hz = await commandRate(page);
   check(hz > 0.8 * rate && hz < 1.2 * rate, `commands reach the server at about ${rate} Hz (measured ${hz.toFixed(1)} Hz)`);
@@ -221,7 +200,7 @@ async function tunedRate(page) {
 }
 
 async function tunedWatchdog(page) {
-  step = 'tuned console: the watchdog in the help and the Safety panel';
+  h.step = 'tuned console: the watchdog in the help and the Safety panel';
   const w = tuned.watchdog_s;
   await until(page, (t) => document.querySelector('#st-watchdog').textContent === `ok (limit ${t} s)`, w, `the Watchdog row to say ok (limit ${w} s)`);
   await page.keyboard.press('KeyH');
@@ -231,7 +210,7 @@ async function tunedWatchdog(page) {
 }
 
 async function tunedFractionLimit(page) {
-  step = 'tuned console: a fraction limit as a percentage of the limit';
+  h.step = 'tuned console: a fraction limit as a percentage of the limit';
   // Every state with a fraction limit, with the Safety panel's limit lines as that state drew them.
   await page.evaluate(() => {
     window.__fractionLimits = [];
@@ -271,7 +250,7 @@ async function tunedFractionLimit(page) {
 }
 
 async function tunedStrain(page) {
-  step = 'tuned console: grasp strain against its thresholds';
+  h.step = 'tuned console: grasp strain against its thresholds';
   await until(page, () => window.coopTeleop.state.robots.every((r) => !r.base || r.base.cmd.every((v) => v === 0)), null, 'the bases to stop');
   await page.keyboard.press('Digit4');
   await until(page, () => window.coopTeleop.state.mode.group === 4 && window.coopTeleop.state.object?.held, null, 'group 4 holding the object');
@@ -307,7 +286,7 @@ const LAYOUTS = [
  */
 async function layoutChecks() {
   for (const L of LAYOUTS) {
-    step = `layout ${L.width}×${L.height}`;
+    h.step = `layout ${L.width}×${L.height}`;
     const ctx = await browser.newContext({ viewport: { width: L.width, height: L.height }, hasTouch: L.touch, isMobile: L.touch && L.width < 600 });
     const page = await operate(ctx, base, `operator ${L.width}×${L.height}`, true);
     await sleep(500);
@@ -335,7 +314,7 @@ async function layoutChecks() {
     log(`${L.width}×${L.height}: no overflow; deadman, sticks, e-stop on screen; view ${Math.round(m.view.h)} px (${Math.round((100 * m.view.h) / ih)} %)${L.touch ? '; touch targets ≥ 44 px' : ''}; the same with the plot and event panel open`);
     await ctx.close();
   }
-  step = 'observer at phone size';
+  h.step = 'observer at phone size';
   const ctx = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true });
   const page = await ctx.newPage();
   watchConsole(page, 'phone observer');
@@ -354,12 +333,12 @@ async function layoutChecks() {
 
 /** What panel.mjs needs of this script. */
 function harness() {
-  return { browser, base, token, recordDir, artifacts, check, until, log, setStep: (s) => { step = s; }, sleep, operate, watchConsole };
+  return { browser, base, token, recordDir, artifacts, check, until, log, setStep: (s) => { h.step = s; }, sleep, operate, watchConsole };
 }
 
 /** A cold load (empty cache) of the console, every byte on the wire counted. */
 async function coldLoad() {
-  step = 'cold load under 800 KB on the wire';
+  h.step = 'cold load under 800 KB on the wire';
   const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   const sizes = [];
   ctx.on('requestfinished', (req) => sizes.push(req.sizes().then((z) => ({ url: req.url(), bytes: z.responseBodySize + z.responseHeadersSize, enc: null })).catch(() => null)));
@@ -381,7 +360,7 @@ async function coldLoad() {
 
 /** The server dies: the view is veiled (pixels), the panel marked stale, nothing claims enabled. */
 async function staleVeil() {
-  step = 'the server dies: the view is visibly stale';
+  h.step = 'the server dies: the view is visibly stale';
   const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   const page = await ctx.newPage();
   page.on('pageerror', (e) => consoleErrors.push(`mortal operator: page error: ${e.message}`));
@@ -419,18 +398,14 @@ async function staleVeil() {
   log(`server killed: veil on top (${(share * 100).toFixed(0)} % of the view's pixels changed), "${shown.veil}", deadman "${shown.deadman.trim()}"`);
 }
 
-const browser = await chromium.launch({
-  executablePath,
-  headless: true,
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-    '--disable-background-networking', '--disable-component-update', '--disable-sync', '--enable-unsafe-swiftshader'],
-});
-let failed = null;
-try {
+/** The Chromium of this run (the checks above open their own contexts in it). */
+let browser;
+await h.run(async (b) => {
+  browser = b;
   const opCtx = await browser.newContext({ viewport: { width: 1280, height: 860 }, hasTouch: true });
   await opCtx.addInitScript(gamepadInit);
 
-  step = 'load and connect';
+  h.step = 'load and connect';
   const op = await operate(opCtx, base, 'operator');
   check((await text(op, '#role-badge')) === 'OPERATOR', 'role badge says OPERATOR');
   check(!(await op.evaluate(() => location.search)).includes('token'), 'the token is removed from the address bar');
@@ -440,7 +415,7 @@ try {
   log(`connected as operator; ${await text(op, '#st-latency')} round trip`);
   await gripperDeck(op);
 
-  step = 'canvas renders';
+  h.step = 'canvas renders';
   await sleep(400);
   const canvas = await op.$('#view-canvas');
   const png = decodePng(await canvas.screenshot());
@@ -450,12 +425,12 @@ try {
   check(sample.variance > 40 && sample.distinct > 20, `the WebGL frame read back is not blank (variance ${sample.variance.toFixed(1)})`);
   log(`canvas ${png.width}×${png.height}: luminance variance ${stats.variance.toFixed(0)}, ${stats.colours} colours`);
 
-  step = 'steady command rate';
+  h.step = 'steady command rate';
   const hz = await commandRate(op);
   check(hz > 40 && hz < 60, `commands reach the server at about 50 Hz (measured ${hz.toFixed(1)} Hz)`);
   log(`commands at ${hz.toFixed(1)} Hz (server-side sequence numbers)`);
 
-  step = 'cycle buttons change the displayed mode';
+  h.step = 'cycle buttons change the displayed mode';
   await op.keyboard.press('Digit1');
   await until(op, () => document.querySelector('#mode-group').textContent === '1', null, 'group 1');
   const before = await text(op, '#mode-name');
@@ -474,7 +449,7 @@ try {
   check((await op.$$('.group-chip')).length === 6, 'six groups are listed');
   log(`cycling: gamepad Y, on-screen Group/Target, key G → ${await text(op, '#mode-name')}`);
 
-  step = 'gamepad moves the object in group 4';
+  h.step = 'gamepad moves the object in group 4';
   await op.click('#btn-reach');
   const s0 = await S(op);
   await op.evaluate(() => window.__pad.axis(1, -1)); // left stick up: +x, deadman not held
@@ -494,7 +469,7 @@ try {
   const s1 = await S(op);
   log(`object moved ${(s1.object.center[0] - s0.object.center[0]).toFixed(3)} m in x (held, ⌀ ${s1.object.diameter.toFixed(3)} m); screenshot kept`);
 
-  step = 'releasing the deadman stops motion';
+  h.step = 'releasing the deadman stops motion';
   await op.evaluate(() => window.__pad.button(4, false)); // stick still pushed
   await until(op, () => { const s = window.coopTeleop.state; return !s.safety.deadman && !s.motion.active; }, null, 'deadman released and motion inactive');
   await sleep(250);
@@ -506,7 +481,7 @@ try {
   await op.evaluate(() => window.__pad.axis(1, 0));
   log('deadman released with the stick still up: object still, base commands zero');
 
-  step = 'blur and gamepad disconnect pause input';
+  h.step = 'blur and gamepad disconnect pause input';
   await op.evaluate(() => window.__pad.button(4, true));
   await until(op, () => window.coopTeleop.state.safety.deadman, null, 'deadman held again');
   await op.evaluate(() => window.dispatchEvent(new Event('blur')));
@@ -531,7 +506,7 @@ try {
   await until(op, () => !/Input paused/.test(document.querySelector('#alerts').textContent), null, 'the pause to end once released');
   log('blur, page hide and gamepad disconnect: zero command, deadman released, re-enable needs a release');
 
-  step = 'direct selection';
+  h.step = 'direct selection';
   await op.keyboard.press('Digit1');
   await until(op, () => window.coopTeleop.state.mode.group === 1, null, 'group 1');
   await sleep(200);
@@ -553,7 +528,7 @@ try {
   await until(op, () => window.coopTeleop.state.mode.targets.join() === 'dingo.base', null, 'group 1 on dingo.base');
   log('3D click → husky.base; list → dingo.base; group 5 set picked and applied with dingo leading');
 
-  step = 'the gamepad rumbles when a limit starts acting';
+  h.step = 'the gamepad rumbles when a limit starts acting';
   await op.evaluate(() => { window.__pad.effects.length = 0; window.__limitSeen = false; window.coopTeleop.conn.addEventListener('state', (e) => { if (e.detail.safety.limits.length) window.__limitSeen = true; }); });
   await op.evaluate(() => window.__pad.button(4, true)); // LB
   await until(op, () => window.coopTeleop.state.safety.deadman && !window.coopTeleop.state.safety.rearm, null, 'the deadman held and armed');
@@ -564,7 +539,7 @@ try {
   await until(op, () => window.coopTeleop.state.robots.every((r) => !r.base || r.base.cmd.every((v) => v === 0)), null, 'the bases to stop');
   log(`rumble: ${JSON.stringify(await op.evaluate(() => window.__pad.effects[0]))} when the limit began`);
 
-  step = 'on-screen stick drives a base in group 1 (mouse)';
+  h.step = 'on-screen stick drives a base in group 1 (mouse)';
   const stick = await op.$('#stick-left .stick-base');
   const box = await stick.boundingBox();
   const cx = box.x + box.width / 2;
@@ -582,7 +557,7 @@ try {
   const d1 = robot(await S(op), 'dingo').base.pose.p;
   log(`mouse stick + Space: dingo.base moved ${Math.hypot(d1[0] - d0[0], d1[1] - d0[1]).toFixed(3)} m`);
 
-  step = 'on-screen deadman and stick with two touch points';
+  h.step = 'on-screen deadman and stick with two touch points';
   const cdp = await opCtx.newCDPSession(op);
   const dm = await (await op.$('#btn-deadman')).boundingBox();
   const dmP = { x: dm.x + dm.width / 2, y: dm.y + dm.height / 2, id: 1 };
@@ -596,7 +571,7 @@ try {
   await until(op, () => window.coopTeleop.state.robots.find((r) => r.id === 'dingo').base.cmd.every((v) => v === 0) && !window.coopTeleop.state.safety.deadman, null, 'the base to stop when the fingers lift');
   log('touch: deadman held with one finger, stick dragged with another');
 
-  step = 'e-stop latches until reset, then the deadman must be released once';
+  h.step = 'e-stop latches until reset, then the deadman must be released once';
   await op.evaluate(() => window.__pad.button(4, true)); // deadman held through e-stop and reset
   await until(op, () => window.coopTeleop.state.safety.deadman, null, 'deadman held');
   await tap(op, 1); // B
@@ -612,7 +587,7 @@ try {
   await until(op, () => !window.coopTeleop.state.safety.rearm, null, 're-armed by the release');
   log('e-stop: latched with a red banner, cleared by Start, deadman release asked for and done');
 
-  step = 'Esc is the e-stop for the operator, and it closes the help so its banner shows';
+  h.step = 'Esc is the e-stop for the operator, and it closes the help so its banner shows';
   await op.keyboard.press('KeyH');
   await until(op, () => !document.querySelector('#help').hidden, null, 'the help open');
   check(/Esc is the E-STOP/.test(await text(op, '#help-esc')), 'the help says Esc is the e-stop');
@@ -623,7 +598,7 @@ try {
   await until(op, () => !window.coopTeleop.state.safety.estop, null, 'Enter to reset');
   log('operator: Esc with the help open → e-stop latched, help closed, banner "by you"; Enter reset it');
 
-  step = 'help overlay, speed scale, remapping saved in the browser';
+  h.step = 'help overlay, speed scale, remapping saved in the browser';
   await tap(op, 8); // Back
   await until(op, () => !document.querySelector('#help').hidden && /Deadman/.test(document.querySelector('#help').textContent), null, 'the help overlay on Back');
   check(/LB/.test(await text(op, '#help')) && /Space/.test(await text(op, '#help')), 'the help lists the gamepad and keyboard deadman');
@@ -655,7 +630,7 @@ try {
   await until(op, () => window.coopTeleop.state.mode.targets.join() === 'dingo.base', null, 'group 1 on dingo.base again');
   log('help on Back; D-pad speed scale; X remapped to cycle group, kept across a reload; defaults restored');
 
-  step = 'observer';
+  h.step = 'observer';
   const obsCtx = await browser.newContext({ viewport: { width: 1100, height: 760 } });
   const obs = await obsCtx.newPage();
   watchConsole(obs, 'observer');
@@ -690,7 +665,7 @@ try {
   check((await S(op)).mode.group === 1, 'the refused request changed nothing');
   log('observer: same mode, no controls, forced command → read_only, raw socket → read_only');
 
-  step = 'observer: Esc closes the help and stops nothing; the stop button latches the e-stop; reset is refused';
+  h.step = 'observer: Esc closes the help and stops nothing; the stop button latches the e-stop; reset is refused';
   await obs.keyboard.press('KeyH');
   await until(obs, () => !document.querySelector('#help').hidden, null, 'the observer help open');
   check(/Esc closes this window/.test(await text(obs, '#help-esc')), 'the observer help says Esc closes it');
@@ -710,7 +685,7 @@ try {
   await until(op, () => !window.coopTeleop.state.safety.estop, null, 'the operator to reset it');
   log('observer: Esc closed the help only; E-STOP button latched (estop_by observer); its reset refused; the operator reset it');
 
-  step = 'observer claims the operator role';
+  h.step = 'observer claims the operator role';
   await obs.click('#btn-operate');
   await obs.fill('#claim-token', token);
   await obs.click('#claim-submit');
@@ -721,7 +696,7 @@ try {
   await until(op, () => window.coopTeleop.role === 'observer' && !document.querySelector('[data-control]'), null, 'the old operator to become an observer with no controls');
   log('claim: busy without takeover, operator with takeover; the old operator lost its controls');
 
-  step = 'reconnect with backoff';
+  h.step = 'reconnect with backoff';
   await obs.evaluate(() => window.coopTeleop.conn.simulateDrop());
   await until(obs, () => !!document.querySelector('.alert-conn') && document.querySelector('#conn-pill').textContent === 'reconnecting', null, 'the dropped connection to be shown');
   await until(obs, () => window.coopTeleop.conn.status === 'open' && window.coopTeleop.role === 'operator' && !document.querySelector('.alert-conn'), null, 'an automatic reconnection as operator', 10000);
@@ -735,16 +710,7 @@ try {
   await coldLoad();
   await staleVeil();
 
-  step = 'no console errors';
+  h.step = 'no console errors';
   await sleep(200);
   check(consoleErrors.length === 0, consoleErrors.join('\n'));
-} catch (e) {
-  failed = e;
-} finally {
-  await browser.close();
-}
-if (failed) {
-  console.error(`FAILED — ${failed.message}`);
-  process.exit(1);
-}
-log('all browser checks passed');
+}, 'all browser checks passed', 'FAILED — ');

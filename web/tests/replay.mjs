@@ -8,34 +8,14 @@
 // overflows and the timeline's controls are on screen, each layout kept as a screenshot. Exits
 // non-zero with a message naming the failed check.
 
-import { chromium } from 'playwright-core';
-import { existsSync, mkdirSync } from 'node:fs';
 import { join } from 'node:path';
+import { Harness, dist } from './harness.mjs';
 
-const [base, artifacts] = process.argv.slice(2);
-if (!base || !artifacts) {
-  console.error('usage: node web/tests/replay.mjs <replay-url> <artifact-dir>');
-  process.exit(2);
-}
-const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
-if (!existsSync(executablePath)) {
-  console.error(`Chromium not found at ${executablePath}: install it (apt-get install -y chromium) or set CHROMIUM`);
-  process.exit(3);
-}
-mkdirSync(artifacts, { recursive: true });
-
-const started = Date.now();
-const log = (msg) => console.log(`[${((Date.now() - started) / 1000).toFixed(1).padStart(5)} s] ${msg}`);
-let step = 'start';
-function check(cond, msg) { if (!cond) throw new Error(`${step}: ${msg}`); }
-async function until(page, fn, arg, what, timeout = 10000) {
-  try {
-    await page.waitForFunction(fn, arg, { timeout, polling: 50 });
-  } catch {
-    throw new Error(`${step}: timed out after ${timeout} ms waiting for ${what}`);
-  }
-}
-const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+const h = new Harness('web/tests/replay.mjs', ['replay-url', 'artifact-dir']);
+const [base, artifacts] = [h.args[0], h.artifacts(h.args[1])];
+const { log, check } = h;
+/** Waits for `fn` in the page; the replay's steps get 10 s. */
+const until = (page, fn, arg, what, timeout = 10000) => h.until(page, fn, arg, what, timeout);
 const stateTime = (page) => page.evaluate(() => window.coopTeleop.state.time);
 const dingo = (page) => page.evaluate(() => window.coopTeleop.world.units.get('dingo').base.root.position.toArray());
 
@@ -62,14 +42,14 @@ async function open(browser, L, errors) {
     await page.waitForFunction(() => window.coopTeleop?.hello?.replay && window.coopTeleop.state
       && document.getElementById('timeline')?.hidden === false && document.querySelectorAll('.tl-mark').length > 0, null, { timeout: 20000, polling: 100 });
   } catch {
-    throw new Error(`${step}: the replay page did not get ready in 20 s: ${JSON.stringify(await page.evaluate(ready))}; console: ${errors.join(' | ')}`);
+    throw new Error(`${h.step}: the replay page did not get ready in 20 s: ${JSON.stringify(await page.evaluate(ready))}; console: ${errors.join(' | ')}`);
   }
   return { context, page };
 }
 
 /** The full walk through the timeline, on the first layout. */
 async function walk(page) {
-  step = 'no operator controls';
+  h.step = 'no operator controls';
   const controls = await page.evaluate(() => ({
     deck: document.getElementById('deck').hidden,
     operate: Boolean(document.getElementById('btn-operate')),
@@ -87,20 +67,20 @@ async function walk(page) {
   const colours = await page.$$eval('.tl-mark', (ms) => [...new Set(ms.map((m) => getComputedStyle(m).backgroundColor))]);
   log(`timeline: ${marks.length} event marks (${colours.length} colour(s)), no operator controls`);
 
-  step = 'paused at the start';
+  h.step = 'paused at the start';
   const t0 = await stateTime(page);
   check(Math.abs(t0 - replay.start) < 0.01, `starts at ${t0}, the recording at ${replay.start}`);
   await page.waitForTimeout(800);
   check(await stateTime(page) === t0, 'nothing advances before play');
 
-  step = 'play';
+  h.step = 'play';
   // At 1×, so that the pause lands well before the end even on a loaded machine (at 4× the
   // last 60 % of a short recording took 0.6 s, less than a busy machine took to press Space).
   await page.selectOption('#tl-speed', '1');
   await page.click('#tl-play');
   await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.3, 'the time to advance through 30 % of the recording', 8000);
 
-  step = 'Space pauses';
+  h.step = 'Space pauses';
   await page.keyboard.press('Space');
   await until(page, () => document.getElementById('tl-play').dataset.playing === 'false', null, 'the pause');
   // The link hands the page the newest state when the page is ready: wait for the one at the cursor.
@@ -114,7 +94,7 @@ async function walk(page) {
 
   // Where the pause lands depends on the machine's speed: seek to the recorded drive itself
   // (its deadman press), so that playing on from there must move dingo's base.
-  step = 'seek to the drive';
+  h.step = 'seek to the drive';
   const pressed = await page.evaluate(async () => (await (await fetch('/api/events')).json()).events
     .find((e) => e.kind === 'deadman' && /pressed/.test(e.message))?.time);
   check(typeof pressed === 'number', `the recording has a deadman press (${pressed})`);
@@ -122,7 +102,7 @@ async function walk(page) {
   await until(page, (t) => Math.abs(window.coopTeleop.state.time - t) < 0.05, pressed, 'the state at the deadman press');
   const p0 = await dingo(page);
 
-  step = 'play on';
+  h.step = 'play on';
   await page.selectOption('#tl-speed', '4');
   await page.keyboard.press('Space');
   await until(page, (t) => window.coopTeleop.state.time > t, t0 + replay.duration * 0.9, 'the time to advance through 90 % of the recording', 8000);
@@ -132,7 +112,7 @@ async function walk(page) {
   check(dist(p0, p1) > 0.05, `dingo's base moved ${dist(p0, p1).toFixed(3)} m in the 3D view`);
   log(`play at 1×, Space pauses (the time stays at ${(tp - replay.start).toFixed(1)} s), plays on at 4×: ${shown}, dingo's base moved ${dist(p0, p1).toFixed(2)} m in the view`);
 
-  step = 'seek';
+  h.step = 'seek';
   // `pause`, not the toggle: at 4× the cursor may reach the end (and stop) between reading
   // the status and a click, and the toggle would then start it again.
   await page.evaluate(() => window.coopTeleop.timeline.send({ type: 'pause' }));
@@ -153,20 +133,13 @@ async function walk(page) {
   log(`seek: Home to ${replay.start.toFixed(2)} s, a click mid-bar to ${(tm - replay.start).toFixed(1)} s, → and ← by 1 s`);
 }
 
-const browser = await chromium.launch({
-  executablePath,
-  headless: true,
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-    '--disable-background-networking', '--disable-component-update', '--disable-sync', '--enable-unsafe-swiftshader'],
-});
-let failed = null;
 const errors = [];
-try {
+await h.run(async (browser) => {
   for (const [i, L] of LAYOUTS.entries()) {
-    step = `layout ${L.width}×${L.height}`;
+    h.step = `layout ${L.width}×${L.height}`;
     const { context, page } = await open(browser, L, errors);
     if (i === 0) await walk(page);
-    step = `layout ${L.width}×${L.height}`;
+    h.step = `layout ${L.width}×${L.height}`;
     const m = await page.evaluate(() => {
       const rect = (id) => { const r = document.getElementById(id).getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
       return {
@@ -189,15 +162,6 @@ try {
     log(`${L.width}×${L.height}: no overflow, timeline on screen, view ${Math.round((100 * viewH) / ih)} % of the height`);
     await context.close();
   }
-  step = 'console';
+  h.step = 'console';
   check(errors.length === 0, `console errors: ${errors.join(' | ')}`);
-} catch (e) {
-  failed = e;
-} finally {
-  await browser.close();
-}
-if (failed) {
-  console.error(failed.message);
-  process.exit(1);
-}
-log('replay page: all checks passed');
+}, 'replay page: all checks passed');
