@@ -13,11 +13,15 @@
 //! layout as `tests/artifacts/layout-WxH.png`.
 //! A second test records a short session (`serve --record`), serves it with `coop-teleop
 //! replay` and runs `node web/tests/replay.mjs <replay-url> <artifact-dir>`: the timeline, play,
-//! pause and seek in the page (screenshots `tests/artifacts/replay-WxH.png`). The two run one
-//! after the other.
+//! pause and seek in the page (screenshots `tests/artifacts/replay-WxH.png`). A third starts
+//! two rosbridge test peers as the drivers of two mobile manipulators localised by their
+//! odometry and runs `node web/tests/odometry.mjs <base-url> <token> <artifact-dir>
+//! <starts-json>`: the drift flagged on every page, re-anchoring asked, refused while driving,
+//! done at rest (screenshots `tests/artifacts/odometry-*.png`). They run one after the other.
 
 mod common;
 
+use common::rosbridge::{Flavour, Peer, ideal_arm, odometry_unit};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -324,4 +328,45 @@ fn replay_timeline_in_headless_chromium() {
     drop(replay);
     run.passed();
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn odometry_console_in_headless_chromium() {
+    let (_one, root, chromium, artifacts) = prepare();
+    // Two drivers behind their own bridges (the test peer integrates the console's velocity
+    // commands into odometry) and an ideal arm on each.
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let starts = [
+        ("husky", 0.5, [0.3, -0.4, 0.1]),
+        ("dingo", -0.5, [0.3, 0.4, 0.1]),
+    ];
+    let peers = starts.map(|_| Peer::start(&rt, Flavour::Ros1));
+    let mut text = String::from("name = \"odometry pair\"\n[localisation]\nsource = \"ros\"\n");
+    for (peer, (id, y, ee)) in peers.iter().zip(starts) {
+        peer.simulate_base(&format!("/{id}/cmd_vel"), &format!("/{id}/odom"));
+        ideal_arm(peer, id, ee);
+        text += &odometry_unit(id, y, peer);
+    }
+    let config = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-odometry.toml");
+    std::fs::write(&config, text).expect("write the odometry config");
+    let server = common::Server::start(config.to_str().expect("a UTF-8 temp path"));
+    let starts_json = serde_json::Value::Object(
+        starts
+            .iter()
+            .map(|(id, y, _)| (id.to_string(), serde_json::json!([0.0, y])))
+            .collect(),
+    );
+    let run = run_node(
+        &root,
+        &chromium,
+        "web/tests/odometry.mjs",
+        &[
+            server.url(""),
+            common::TOKEN.to_string(),
+            artifacts.display().to_string(),
+            starts_json.to_string(),
+        ],
+    );
+    drop(server);
+    run.passed();
 }

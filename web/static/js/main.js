@@ -129,6 +129,7 @@ function closeOverlays() {
   help.hide();
   settingsPanel?.hide();
   $('claim').hidden = true;
+  $('confirm').hidden = true;
 }
 
 /** An observer's stop (with `[server] observer_estop`): straight to the link, never gated. */
@@ -273,17 +274,53 @@ function applyRole(role) {
     units.setSystem(hello.system, op);
   }
   status.setAnchor(hello?.system, op ? anchorOdometry : null);
+  showOdometry();
   if (state) onState(state);
 }
 
+/** The bases localised by odometry (hello: `localised_by`), whose poses drift. */
+function odometryBases() {
+  return (hello?.system?.units ?? []).filter((u) => u.base?.localised_by === 'odometry').map((u) => `${u.id}.base`);
+}
+
+/** The top bar's ODOMETRY badge: on every page and at every size while some base drifts. */
+function showOdometry() {
+  const bases = odometryBases();
+  const badge = $('loc-badge');
+  badge.hidden = bases.length === 0;
+  badge.title = `Localised by odometry, which drifts: ${bases.join(', ')}${uiRole === 'operator' ? ' (click to re-anchor them at their start poses)' : ''}`;
+}
+
+$('loc-badge').addEventListener('click', () => {
+  if (uiRole === 'operator') anchorOdometry();
+  else toast($('loc-badge').title, 'info');
+});
+
+/**
+ * Re-anchoring makes every odometry base's pose jump to its start pose: it asks first, naming
+ * the bases (from the status panel's button and from the badge, so also on a phone).
+ */
 function anchorOdometry() {
-  send({ type: 'anchor_odometry' });
+  const bases = odometryBases();
+  const box = $('confirm');
+  const cancel = el('button', { type: 'button', class: 'btn', id: 'anchor-cancel', on: { click: () => { box.hidden = true; } } }, 'Cancel');
+  const go = el('button', {
+    type: 'button', class: 'btn btn-primary', id: 'anchor-confirm',
+    on: { click: () => { box.hidden = true; send({ type: 'anchor_odometry' }); } },
+  }, 'Re-anchor');
+  box.replaceChildren(el('div', { class: 'help-card claim-card', id: 'anchor-card', role: 'dialog', 'aria-modal': 'true', 'aria-labelledby': 'anchor-title' },
+    el('div', { class: 'help-head' }, el('h2', { id: 'anchor-title', text: 'Re-anchor odometry' })),
+    el('p', { text: `${bases.join(', ')} will be taken as standing at their start poses of the config (odom_start), now. Drive them onto their marks first. The console refuses while anything moves or the deadman is held.` }),
+    el('div', { class: 'claim-actions' }, cancel, go)));
+  box.hidden = false;
+  cancel.focus();
 }
 
 function setSystem(h) {
   hello = h;
   setHello(h);
   status.setAnchor(h.system, uiRole === 'operator' ? anchorOdometry : null);
+  showOdometry();
   input.start(rule('server.command_rate_hz'));
   setText($('system-name'), h.system.name);
   gripperPanel.setSystem(h.system);
@@ -427,7 +464,12 @@ function onState(s) {
 // --- connection events
 conn.addEventListener('hello', (e) => setSystem(e.detail));
 conn.addEventListener('state', (e) => onState(e.detail));
-conn.addEventListener('event', (e) => { dock.events.add(e.detail); dock.record.event(e.detail); });
+conn.addEventListener('event', (e) => {
+  dock.events.add(e.detail);
+  dock.record.event(e.detail);
+  // The re-anchor moves every odometry base's pose in the view at once: say it happened.
+  if (e.detail.kind === 'anchor') toast(`Odometry re-anchored: ${(e.detail.parts ?? []).join(', ')} at the start poses`, 'ok');
+});
 conn.addEventListener('role', (e) => {
   const { role, reason, message } = e.detail;
   if (role === null) return; // disconnected: keep the role's UI until the reconnect says otherwise

@@ -65,8 +65,10 @@ export class StatusPanel {
    * @param {object|null} system hello.system @param {(() => void)|null} onAnchor
    */
   setAnchor(system, onAnchor) {
-    const drifting = (system?.units ?? []).some((u) => u.base?.localised_by === 'odometry');
-    this.onAnchor = drifting ? onAnchor : null;
+    // Bases localised by odometry drift: every page flags them, only the operator re-anchors.
+    this.odometry = new Set((system?.units ?? []).filter((u) => u.base?.localised_by === 'odometry').map((u) => u.id));
+    this.tkey = null;
+    this.onAnchor = this.odometry.size ? onAnchor : null;
     this.anchor.hidden = !this.onAnchor;
   }
 
@@ -150,7 +152,9 @@ export class StatusPanel {
   showTracking(s) {
     const r = this.rows;
     const loc = s.localisation;
-    if (loc) r.localisation.set(`${loc.up ? 'up' : 'DOWN'} · ${loc.detail ?? loc.kind}`, loc.up ? 'ok' : 'danger');
+    // Odometry drifts: localised, but not to be trusted like motion capture.
+    const drifting = this.odometry?.size > 0;
+    if (loc) r.localisation.set(`${loc.up ? 'up' : 'DOWN'} · ${loc.detail ?? loc.kind}`, loc.up ? (drifting ? 'warn' : 'ok') : 'danger');
     const bases = s.robots.filter((x) => x.base);
     const tkey = bases.map((x) => `${x.id}:${x.base.tracked}:${x.base.link?.up}`).join('|');
     if (this.tkey !== tkey) {
@@ -158,8 +162,10 @@ export class StatusPanel {
       this.tracking.replaceChildren(...(bases.length ? bases.map((x) => {
         const ok = x.base.tracked;
         const link = x.base.link?.up !== false;
-        return el('div', { class: 'st-item', dataset: { level: ok && link ? 'ok' : 'danger', base: x.id } },
-          el('b', { text: `${x.id}.base` }), ` ${ok ? 'tracked' : 'UNTRACKED'}${link ? '' : ' · link down'}`);
+        const odom = this.odometry?.has(x.id);
+        const level = !ok || !link ? 'danger' : odom ? 'warn' : 'ok';
+        return el('div', { class: 'st-item', dataset: { level, base: x.id } },
+          el('b', { text: `${x.id}.base` }), ` ${ok ? 'tracked' : 'UNTRACKED'}${odom ? ' · odometry (drifting)' : ''}${link ? '' : ' · link down'}`);
       }) : [el('div', { class: 'st-item', dataset: { level: 'muted' }, text: 'no mobile bases' })]));
     }
     if (!s.safety.tracking_ok) r.localisation.set('a base this mode needs is not localised', 'danger');
