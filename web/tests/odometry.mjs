@@ -10,7 +10,8 @@
 // (the bases jump back to their start poses in the state and in the 3D view, the anchor event
 // shows as a toast and in the event panel, on the observer's page too); at 1280×720,
 // 1024×768 (touch) and 390×844 (touch) the badge is on screen and opens the same question, so
-// a phone, which hides the status panel, can re-anchor too. Exits non-zero with a message
+// a phone, which hides the status panel, can re-anchor too; a takeover closes the old
+// operator's open question. Exits non-zero with a message
 // naming the failed check.
 
 import { join } from 'node:path';
@@ -173,6 +174,17 @@ await h.run(async (browser) => {
     log(`${L.width}×${L.height}: the badge "${m.text}" on screen${L.touch ? ', ≥ 44 px' : ''}, it asks to re-anchor`);
     await ctx.close();
   }
+
+  h.step = 'the question closes with the operator role';
+  const first = await open(browser, { width: 1280, height: 800, touch: false }, `${base}/?token=${encodeURIComponent(token)}&takeover=1`, 'operator A');
+  await until(first.page, () => window.coopTeleop.role === 'operator', null, 'the operator role');
+  await ask(first.page, '#loc-badge');
+  const second = await open(browser, { width: 1280, height: 800, touch: false }, `${base}/?token=${encodeURIComponent(token)}&takeover=1`, 'operator B');
+  await until(second.page, () => window.coopTeleop.role === 'operator', null, 'the takeover');
+  await until(first.page, () => window.coopTeleop.role === 'observer' && document.getElementById('confirm').hidden, null, 'the old operator\'s question to close');
+  await second.ctx.close();
+  await first.ctx.close();
+  log('taken over while asking: the old operator\'s question closed');
 
   h.step = 'console';
   check(errors.length === 0, `console errors: ${errors.join(' | ')}`);

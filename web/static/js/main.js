@@ -267,6 +267,7 @@ function applyRole(role) {
     $('deck').hidden = true;
     $('pending').replaceChildren();
     $('pending').hidden = true;
+    $('confirm').hidden = true; // an operator's question (re-anchor) is no observer's to answer
   }
   buildHeader();
   if (hello) {
