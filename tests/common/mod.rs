@@ -28,6 +28,28 @@ pub struct Server {
     pub foxglove: Option<String>,
 }
 
+/// The binary's stdout, line by line.
+type StdoutLines = std::io::Lines<BufReader<std::process::ChildStdout>>;
+
+/// Spawns `command` (the binary with its arguments) from the repository root with `warn` logs,
+/// stderr inherited and stdout piped for the caller to read its start-up lines from.
+fn spawn(mut command: Command) -> (Child, StdoutLines) {
+    let mut child = command
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start the coop-teleop binary");
+    let stdout = child.stdout.take().expect("stdout");
+    (child, BufReader::new(stdout).lines())
+}
+
+/// Keeps draining stdout so the child never blocks on a full pipe.
+fn drain(lines: StdoutLines) {
+    std::thread::spawn(move || for _ in lines {});
+}
+
 impl Server {
     /// Starts `coop-teleop serve` with `config` (relative to the repository root) on a free port.
     pub fn start(config: &str) -> Server {
@@ -71,17 +93,10 @@ impl Server {
                 });
             }
         }
-        let mut child = command
+        command
             .args(args)
-            .args(["--bind", "127.0.0.1:0", "--operator-token", TOKEN])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("start the coop-teleop binary");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut lines = BufReader::new(stdout).lines();
+            .args(["--bind", "127.0.0.1:0", "--operator-token", TOKEN]);
+        let (child, mut lines) = spawn(command);
         let mut addr = None;
         let mut foxglove = None;
         let mut operator_line = None;
@@ -101,8 +116,7 @@ impl Server {
         let addr = addr.expect("the server prints `listening on http://ADDR`");
         let op = operator_line.expect("the server prints the operator line");
         assert_eq!(op, format!("operator: http://{addr}/?token={TOKEN}"));
-        // Keep draining stdout so the child never blocks on a full pipe.
-        std::thread::spawn(move || for _ in lines {});
+        drain(lines);
         Server {
             child,
             addr,
@@ -112,19 +126,13 @@ impl Server {
 
     /// Starts `coop-teleop replay FILE` (plus `extra` arguments) on a free port.
     pub fn start_replay(file: &std::path::Path, extra: &[&str]) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_coop-teleop"))
+        let mut command = Command::new(env!("CARGO_BIN_EXE_coop-teleop"));
+        command
             .arg("replay")
             .arg(file)
             .args(extra)
-            .args(["--bind", "127.0.0.1:0"])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("start coop-teleop replay");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut lines = BufReader::new(stdout).lines();
+            .args(["--bind", "127.0.0.1:0"]);
+        let (child, mut lines) = spawn(command);
         let addr = lines
             .by_ref()
             .map_while(Result::ok)
@@ -133,7 +141,7 @@ impl Server {
                     .map(|a| a.trim().to_string())
             })
             .expect("the replay prints `listening on http://ADDR`");
-        std::thread::spawn(move || for _ in lines {});
+        drain(lines);
         Server {
             child,
             addr,
@@ -197,7 +205,6 @@ impl Drop for Server {
     }
 }
 
-/// Plain HTTP GET (status, body) without pulling in an HTTP client.
 /// The `kind` of every event `/api/events` keeps, oldest first.
 pub async fn event_kinds(server: &Server) -> Vec<String> {
     let (_, body) = http_get(server, "/api/events").await;
@@ -210,6 +217,7 @@ pub async fn event_kinds(server: &Server) -> Vec<String> {
         .collect()
 }
 
+/// Plain HTTP GET (status, body) without pulling in an HTTP client.
 pub async fn http_get(server: &Server, path: &str) -> (u16, String) {
     http_get_with(server, path, &[]).await
 }
