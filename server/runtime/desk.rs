@@ -287,13 +287,7 @@ impl Desk {
             deadman: command.deadman,
             received,
         };
-        let edge = motion_edge(st.browser.as_ref().map(|(c, _)| c), &command);
-        st.browser = Some((command, tick));
-        let active = st.source == InputSource::Browser;
-        drop(st);
-        if edge && active {
-            self.wake.notify();
-        }
+        self.store_command(st, InputSource::Browser, command, tick);
         Ok(())
     }
 
@@ -334,10 +328,27 @@ impl Desk {
     /// Stores a command from the server machine's gamepad (ignored unless it is the active source).
     pub(crate) fn gamepad_command(&self, command: OperatorCommand) {
         let tick = self.tick();
-        let mut st = self.state();
-        let edge = motion_edge(st.gamepad.as_ref().map(|(c, _)| c), &command);
-        st.gamepad = Some((command, tick));
-        let active = st.source == InputSource::ServerGamepad;
+        let st = self.state();
+        self.store_command(st, InputSource::ServerGamepad, command, tick);
+    }
+
+    /// Stores `from`'s latest command with the tick it arrived in, and wakes the loop when it
+    /// is a motion edge ([`motion_edge`]) of the active source. `st` is released before the
+    /// wake.
+    fn store_command(
+        &self,
+        mut st: MutexGuard<'_, State>,
+        from: InputSource,
+        command: OperatorCommand,
+        tick: u64,
+    ) {
+        let slot = match from {
+            InputSource::Browser => &mut st.browser,
+            InputSource::ServerGamepad => &mut st.gamepad,
+        };
+        let edge = motion_edge(slot.as_ref().map(|(c, _)| c), &command);
+        *slot = Some((command, tick));
+        let active = st.source == from;
         drop(st);
         if edge && active {
             self.wake.notify();
