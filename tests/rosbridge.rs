@@ -8,7 +8,9 @@
 
 mod common;
 
-use common::rosbridge::{Flavour, Peer, Rec, TICK, ideal_arm, odometry_unit, pose_json};
+use common::rosbridge::{
+    Flavour, Peer, Rec, TICK, ideal_arm, localhost_certificate, odometry_unit, pose_json,
+};
 use coop_teleop::backend::{Clock, Manipulator, MobileBase, PoseSource};
 use coop_teleop::config::RobotPlan;
 use coop_teleop::control::safety::{OperatorCommand, OperatorInput};
@@ -1240,22 +1242,6 @@ fn a_change_to_or_from_zero_goes_out_at_once_not_at_the_next_period() {
         // is measured by tests/ros_latency.rs.
         assert!(after < Duration::from_millis(250), "{after:?}");
     }
-}
-
-/// A self-signed certificate for `localhost` and its PEM.
-fn localhost_certificate() -> (tokio_rustls::TlsAcceptor, String) {
-    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("certificate");
-    let pem = cert.cert.pem();
-    let key = rustls::pki_types::PrivateKeyDer::Pkcs8(cert.signing_key.serialize_der().into());
-    #[allow(deprecated)]
-    let provider = Arc::new(rustls::crypto::ring::default_provider());
-    let config = rustls::ServerConfig::builder_with_provider(provider)
-        .with_safe_default_protocol_versions()
-        .expect("protocols")
-        .with_no_client_auth()
-        .with_single_cert(vec![cert.cert.der().clone()], key)
-        .expect("server config");
-    (tokio_rustls::TlsAcceptor::from(Arc::new(config)), pem)
 }
 
 #[test]

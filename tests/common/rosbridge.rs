@@ -537,3 +537,20 @@ odom_start = {{ p = [0, {start_y}, 0] }}
         peer.url()
     )
 }
+
+/// A self-signed certificate for `localhost` and its PEM.
+#[allow(dead_code)]
+pub fn localhost_certificate() -> (tokio_rustls::TlsAcceptor, String) {
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("certificate");
+    let pem = cert.cert.pem();
+    let key = rustls::pki_types::PrivateKeyDer::Pkcs8(cert.signing_key.serialize_der().into());
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("protocols")
+        .with_no_client_auth()
+        .with_single_cert(vec![cert.cert.der().clone()], key)
+        .expect("server config");
+    (tokio_rustls::TlsAcceptor::from(Arc::new(config)), pem)
+}
