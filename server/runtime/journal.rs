@@ -124,13 +124,16 @@ pub(crate) struct Journal {
 
 impl Journal {
     /// Starts the journal thread for `system` at `rate_hz`; `config_text` is attached to every
-    /// recording. Returns the handle and the loop's sender.
+    /// recording. With `record_from_start`, a recording into that directory is opened before
+    /// the thread takes its first tick, so it holds every tick of the loop from tick 1.
+    /// Returns the handle and the loop's sender.
     pub(crate) fn start(
         system: Arc<System>,
         desk: Arc<Desk>,
         rate_hz: f64,
         config_text: String,
         default_dir: PathBuf,
+        record_from_start: Option<PathBuf>,
     ) -> std::io::Result<(Journal, JournalSender)> {
         let capacity = ((rate_hz * 2.0) as usize).max(64);
         let (tx, rx) = std::sync::mpsc::sync_channel(capacity);
@@ -154,7 +157,7 @@ impl Journal {
         };
         let thread = std::thread::Builder::new()
             .name("journal".into())
-            .spawn(move || worker.run(rx, control_rx))?;
+            .spawn(move || worker.run(record_from_start, rx, control_rx))?;
         Ok((
             Journal {
                 shared: Arc::clone(&shared),
@@ -212,7 +215,15 @@ struct Worker {
 }
 
 impl Worker {
-    fn run(mut self, rx: Receiver<Arc<Snapshot>>, control: Receiver<Control>) {
+    fn run(
+        mut self,
+        record_from_start: Option<PathBuf>,
+        rx: Receiver<Arc<Snapshot>>,
+        control: Receiver<Control>,
+    ) {
+        if let Some(dir) = record_from_start {
+            self.control(Control::Start(dir));
+        }
         loop {
             while let Ok(c) = control.try_recv() {
                 self.control(c);
@@ -1115,5 +1126,60 @@ fn scene(system: &System, s: &Snapshot) -> SceneUpdate {
     SceneUpdate {
         deletions: vec![],
         entities,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recording asked for at start-up (`--record`, `record.on_start`) holds the loop's first
+    /// tick, even when the loop hands it over before the journal thread has run at all.
+    #[test]
+    fn a_recording_from_start_up_begins_with_tick_1() {
+        let plan = crate::config::from_text(super::super::BUILTIN_CONFIG, Path::new("sim.toml"))
+            .expect("the built-in config");
+        let system = Arc::new(plan.system.clone());
+        let (desk, _requests) = Desk::new("journal-test".into());
+        let dir = std::env::temp_dir().join(format!("coop-journal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (journal, sender) = Journal::start(
+            Arc::clone(&system),
+            Arc::new(desk),
+            250.0,
+            "[config]".into(),
+            dir.join("unused"),
+            Some(dir.clone()),
+        )
+        .expect("the journal thread");
+        let mut snapshot = super::super::initial_snapshot(&system, &plan);
+        for tick in 1..=3 {
+            snapshot.output.tick = tick;
+            snapshot.output.time = tick as f64 * 0.004;
+            sender.offer(&Arc::new(snapshot.clone()));
+        }
+        // Without its sender, the journal takes the queued ticks, finishes the file and ends.
+        drop(sender);
+        let thread = journal.thread.lock().ok().and_then(|mut t| t.take());
+        thread
+            .expect("the journal thread")
+            .join()
+            .expect("the journal ends");
+        let recordings: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .expect("the recording directory")
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .collect();
+        let bytes = std::fs::read(&recordings[0]).expect("the recording");
+        let _ = std::fs::remove_dir_all(&dir);
+        let ticks: Vec<u64> = mcap::MessageStream::new(&bytes)
+            .expect("an MCAP file")
+            .map(|m| m.expect("a finished recording reads to the end"))
+            .filter(|m| m.channel.topic == "/coop/state")
+            .filter_map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).ok())
+            .filter_map(|v| v["tick"].as_u64())
+            .collect();
+        assert_eq!(recordings.len(), 1, "{recordings:?}");
+        assert_eq!(ticks, [1, 2, 3]);
     }
 }

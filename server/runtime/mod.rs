@@ -179,14 +179,14 @@ impl Console {
             plan.control.rate_hz,
             config_text,
             PathBuf::from(&plan.record.dir),
+            record.or_else(|| {
+                plan.record
+                    .on_start
+                    .then(|| PathBuf::from(&plan.record.dir))
+            }),
         )
         .context("cannot start the journal thread")?;
         let journal = Arc::new(journal);
-        match record {
-            Some(dir) => journal.record(true, Some(&dir)),
-            None if plan.record.on_start => journal.record(true, None),
-            None => {}
-        }
         let control = control_loop::spawn(control_loop::LoopParts {
             controller,
             backends,
