@@ -924,8 +924,14 @@ impl Controller {
         v
     }
 
+    /// Releases the held object if `part` is one of the arms holding it, or carries one. The
+    /// arms that hold it are the object's own grasp: a group-4 selection changes the grasp set
+    /// at once, but the object is re-established with it only by a cooperative tick, and until
+    /// then the earlier grasp still holds it (e.g. while its bases coast to a stop).
     fn release_if_grasping(&mut self, part: Part) {
-        let grasp = self.modes.grasp();
+        let Some(grasp) = self.object.as_ref().map(|o| o.grasp) else {
+            return;
+        };
         let touches = match part {
             Part::Arm(i) => grasp.contains(i),
             Part::Base(j) => self.system.bases[j].arms.iter().any(|a| grasp.contains(*a)),

@@ -371,34 +371,120 @@ proptest! {
         speed in prop::collection::vec(0.9..1.1f64, 5),
         actions in hard_actions(),
     ) {
-        let mut spec = spec;
-        spec.lag = (delay, time_constant);
-        spec.reach_slack = slack;
-        let mut run = Run::new(&spec);
-        let m = run.system.m();
-        run.plant.lag = Some(super::ideal::LaggedBases::new(delay, time_constant, speed[..m].to_vec()));
-        for action in &actions {
-            let mut events = Vec::new();
-            if let Some(i) = action.select {
-                events.push(select_event(&run.system, i));
+        reach_holds_under_lag(spec, slack, (delay, time_constant), &speed, &actions)?;
+    }
+}
+
+/// The body of `no_target_leaves_its_reach_under_base_lag_and_delay`.
+fn reach_holds_under_lag(
+    mut spec: CircleSpec,
+    slack: f64,
+    lag: (f64, f64),
+    speed: &[f64],
+    actions: &[Action],
+) -> Result<(), TestCaseError> {
+    spec.lag = lag;
+    spec.reach_slack = slack;
+    let mut run = Run::new(&spec);
+    let m = run.system.m();
+    run.plant.lag = Some(super::ideal::LaggedBases::new(
+        lag.0,
+        lag.1,
+        speed[..m].to_vec(),
+    ));
+    for action in actions {
+        let mut events = Vec::new();
+        if let Some(i) = action.select {
+            events.push(select_event(&run.system, i));
+        }
+        for t in 0..action.ticks {
+            let switching = t == 0 && !events.is_empty();
+            let ev = if t == 0 {
+                std::mem::take(&mut events)
+            } else {
+                Vec::new()
+            };
+            let axes = if switching { [0.0; 6] } else { action.axes };
+            let out = run.tick(axes, action.deadman, ev);
+            if !out.mode.group.cooperative() {
+                continue;
             }
-            for t in 0..action.ticks {
-                let switching = t == 0 && !events.is_empty();
-                let ev = if t == 0 { std::mem::take(&mut events) } else { Vec::new() };
-                let axes = if switching { [0.0; 6] } else { action.axes };
-                let out = run.tick(axes, action.deadman, ev);
-                if !out.mode.group.cooperative() {
-                    continue;
-                }
-                for (a, target) in out.arm_targets.iter().enumerate() {
-                    if let Some(target) = target {
-                        let margin = run.system.arms[a].reach.margin(&target.translation.vector);
-                        prop_assert!(margin >= -1e-9, "arm {a} target outside reach by {margin} (group {:?})", out.mode.group);
-                    }
+            for (a, target) in out.arm_targets.iter().enumerate() {
+                if let Some(target) = target {
+                    let margin = run.system.arms[a].reach.margin(&target.translation.vector);
+                    prop_assert!(
+                        margin >= -1e-9,
+                        "arm {a} target outside reach by {margin} (group {:?}, tick {})",
+                        out.mode.group,
+                        run.seq
+                    );
                 }
             }
         }
     }
+    Ok(())
+}
+
+/// A case the reach property found (2026-12-17): two mobile units and a fixed arm, a base 2 %
+/// fast with a 0.15 s lag, full-stick commands across several modes.
+#[test]
+fn reach_holds_in_the_case_found_with_a_fixed_arm_and_a_fast_lagging_base() {
+    let act = |select: Option<usize>, axes: [f64; 6], ticks: usize| Action {
+        select,
+        axes,
+        deadman: true,
+        ticks,
+    };
+    let spec = CircleSpec {
+        units: vec![(true, 0, true), (true, 0, true), (false, 0, true)],
+        radius: 1.250361331969336,
+        object_radius: 0.17662247592460356,
+        object_height: 0.6,
+        jitter: vec![
+            (0.0, 0.0, 0.0),
+            (
+                0.03452204067473574,
+                0.020894343487382953,
+                0.18738691766766083,
+            ),
+            (0.0, 0.0, 0.0),
+        ],
+        reach_slack: 0.03,
+        lag: (0.0, 0.0),
+    };
+    let actions = [
+        act(
+            Some(11),
+            [0.0, -1.0, -1.0, 0.0, 0.0, 0.7334711101258735],
+            118,
+        ),
+        act(Some(21), [1.0, 0.0, 1.0, -1.0, 0.0, -1.0], 285),
+        act(None, [0.0, -1.0, 0.0, 0.0, 0.0, 1.0], 92),
+        act(
+            Some(55),
+            [0.47618558350845247, 0.0, -1.0, 0.0, 1.0, -1.0],
+            252,
+        ),
+        act(
+            Some(19),
+            [-1.0, -1.0, -1.0, 0.36127597214410234, -1.0, 1.0],
+            256,
+        ),
+        act(
+            Some(6),
+            [1.0, 1.0, 0.0, -0.31614775883595153, 0.0, 1.0],
+            190,
+        ),
+    ];
+    let speed = [1.021719327062192, 0.9, 0.9, 0.9, 0.9];
+    let r = reach_holds_under_lag(
+        spec,
+        0.12290337006966966,
+        (0.0, 0.1537414079740026),
+        &speed,
+        &actions,
+    );
+    assert!(r.is_ok(), "{r:?}");
 }
 
 /// Two units facing each other across a 0.4 m object, each given as (has base, base kind, has arm).
