@@ -471,9 +471,17 @@ impl Controller {
         let mode = self.modes.mode();
         if mode != self.last_mode {
             // Bases still coasting from a cooperative mode are finished off by that mode: the
-            // stop it predicted is the stop they make.
+            // stop it predicted is the stop they make. Only a mode that commanded the motion
+            // owns it: one left while it still waited for earlier bases to stop (its coasting
+            // guard up) predicted nothing, and the new mode's own guard waits for them — an
+            // object carried with a base whose coasting no mode planned would drag its arms
+            // out of reach.
             let left = self.last_mode;
-            if left.group.cooperative() && self.object.is_some() && self.any_base_moving(input.time)
+            let owns_coasting = self.previous.is_some() || !self.coast_guard;
+            if left.group.cooperative()
+                && self.object.is_some()
+                && owns_coasting
+                && self.any_base_moving(input.time)
             {
                 self.previous.get_or_insert(left);
             } else {

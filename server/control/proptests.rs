@@ -425,16 +425,20 @@ fn reach_holds_under_lag(
     Ok(())
 }
 
-/// A case the reach property found (2026-12-17): two mobile units and a fixed arm, a base 2 %
-/// fast with a 0.15 s lag, full-stick commands across several modes.
-#[test]
-fn reach_holds_in_the_case_found_with_a_fixed_arm_and_a_fast_lagging_base() {
-    let act = |select: Option<usize>, axes: [f64; 6], ticks: usize| Action {
+/// An action of a found case: the deadman held throughout.
+fn act(select: Option<usize>, axes: [f64; 6], ticks: usize) -> Action {
+    Action {
         select,
         axes,
         deadman: true,
         ticks,
-    };
+    }
+}
+
+/// A case the reach property found (2026-12-17): two mobile units and a fixed arm, a base 2 %
+/// fast with a 0.15 s lag, full-stick commands across several modes.
+#[test]
+fn reach_holds_in_the_case_found_with_a_fixed_arm_and_a_fast_lagging_base() {
     let spec = CircleSpec {
         units: vec![(true, 0, true), (true, 0, true), (false, 0, true)],
         radius: 1.250361331969336,
@@ -484,6 +488,62 @@ fn reach_holds_in_the_case_found_with_a_fixed_arm_and_a_fast_lagging_base() {
         &speed,
         &actions,
     );
+    assert!(r.is_ok(), "{r:?}");
+}
+
+/// A second case the reach property found (2026-12-17): a mobile arm, a fixed arm and three
+/// bare bases 10 % slow with a 0.12 s lag; group 5 carries the object at full stick.
+#[test]
+fn reach_holds_in_the_case_found_with_slow_lagging_bases_carrying_the_object() {
+    let spec = CircleSpec {
+        units: vec![
+            (true, 2, true),
+            (false, 0, true),
+            (true, 0, false),
+            (true, 0, false),
+            (true, 0, false),
+        ],
+        radius: 1.0,
+        object_radius: 0.12,
+        object_height: 0.6,
+        jitter: vec![(0.0, 0.0, 0.0); 5],
+        reach_slack: 0.03,
+        lag: (0.0, 0.0),
+    };
+    let actions = [
+        act(
+            Some(21),
+            [1.0, 0.0, -1.0, 0.8518541996033199, 1.0, 1.0],
+            126,
+        ),
+        act(
+            None,
+            [
+                -1.0,
+                1.0,
+                -0.6583637482506487,
+                0.0,
+                -0.18089315871539668,
+                1.0,
+            ],
+            224,
+        ),
+        act(Some(40), [-1.0, -1.0, -1.0, -1.0, 1.0, 0.0], 211),
+        act(
+            Some(48),
+            [
+                0.8444661314248333,
+                1.0,
+                1.0,
+                -0.2981229604344128,
+                -1.0,
+                -1.0,
+            ],
+            62,
+        ),
+        act(Some(58), [1.0, 0.0, -1.0, -1.0, 1.0, -1.0], 241),
+    ];
+    let r = reach_holds_under_lag(spec, 0.03, (0.0, 0.12151714042749115), &[0.9; 5], &actions);
     assert!(r.is_ok(), "{r:?}");
 }
 
