@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::rosbridge::{Flavour, Peer, localhost_certificate, pose_json};
+use common::rosbridge::{Flavour, Peer, ideal_arm_on, localhost_certificate, pose_json};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -129,10 +129,7 @@ fn operator_command_to_twist_latency() {
     let peer = Peer::start(&rt, Flavour::Ros1);
     peer.set_feedback(
         "/dingo/pose",
-        json!({"header": {"stamp": {"secs": 1, "nsecs": 0}, "frame_id": "world"},
-               "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}})
-        .to_string(),
+        pose_json(Flavour::Ros1, "world", [0.0; 3], [0.0, 0.0, 0.0, 1.0]),
     );
     let text = format!(
         r#"
@@ -177,9 +174,10 @@ publish_rate_hz = 50
 }
 
 /// A shipped config with every unit's bridge replaced by a test peer that stands in for its
-/// drivers (and its motion capture, if any, on this machine): the base integrates its velocity commands into odometry, the arm reports the last
-/// EE target in its `mount_frame`. A `wss://` bridge gets a TLS peer and the test CA as its
-/// `ca_file`. Returns the written config and the peers by unit id.
+/// drivers (and its motion capture, if any, on this machine): the base integrates its velocity
+/// commands into odometry, the arm reports the last EE target in its `mount_frame`. A `wss://`
+/// bridge gets a TLS peer and the test CA as its `ca_file`. Returns the written config and the
+/// peers by unit id.
 fn shipped_on_peers(rt: &Runtime, shipped: &str, dir: &Path) -> (PathBuf, Vec<(String, Peer)>) {
     let text = std::fs::read_to_string(shipped).expect("read the shipped config");
     let mut doc: toml_edit::DocumentMut = text.parse().expect("the shipped config is TOML");
@@ -225,12 +223,7 @@ fn shipped_on_peers(rt: &Runtime, shipped: &str, dir: &Path) -> (PathBuf, Vec<(S
         }
         if let (Some(target), Some(pose)) = (topic("ee_target_topic"), topic("ee_pose_topic")) {
             let frame = topic("mount_frame").unwrap_or_else(|| format!("{id}_arm_mount"));
-            let identity = [0.0, 0.0, 0.0, 1.0];
-            peer.set_feedback(
-                &pose,
-                pose_json(peer.flavour, &frame, [0.35, 0.0, 0.2], identity),
-            );
-            peer.echo(&target, &pose);
+            ideal_arm_on(&peer, &target, &pose, &frame, [0.35, 0.0, 0.2]);
         }
         peers.push((id, peer));
     }

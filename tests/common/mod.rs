@@ -594,7 +594,6 @@ impl Operator {
     }
 }
 
-/// Position `[x, y, z]` from a JSON array.
 /// The one recording (`.mcap`) in `dir`.
 pub fn the_recording(dir: &std::path::Path) -> std::path::PathBuf {
     let files: Vec<_> = std::fs::read_dir(dir)
@@ -607,6 +606,7 @@ pub fn the_recording(dir: &std::path::Path) -> std::path::PathBuf {
     files[0].clone()
 }
 
+/// Position `[x, y, z]` from a JSON array.
 pub fn p3(v: &Value) -> [f64; 3] {
     let a = v.as_array().unwrap_or_else(|| panic!("not an array: {v}"));
     [0, 1, 2].map(|i| a[i].as_f64().expect("number"))

@@ -498,17 +498,26 @@ pub fn pose_json(flavour: Flavour, frame: &str, p: [f64; 3], q: [f64; 4]) -> Str
     .to_string()
 }
 
-/// Makes `peer` an ideal arm for unit `id`: its EE starts at `p` in the default mount frame
-/// (`<id>_arm_mount`) and then reports the last target it received.
+/// Makes `peer` an ideal arm for unit `id` on its default topics (`/<id>/ee_target`,
+/// `/<id>/ee_pose`) and mount frame (`<id>_arm_mount`): see [`ideal_arm_on`].
 #[allow(dead_code)]
 pub fn ideal_arm(peer: &Peer, id: &str, p: [f64; 3]) {
-    let frame = format!("{id}_arm_mount");
-    let identity = [0.0, 0.0, 0.0, 1.0];
-    peer.set_feedback(
+    ideal_arm_on(
+        peer,
+        &format!("/{id}/ee_target"),
         &format!("/{id}/ee_pose"),
-        pose_json(peer.flavour, &frame, p, identity),
+        &format!("{id}_arm_mount"),
+        p,
     );
-    peer.echo(&format!("/{id}/ee_target"), &format!("/{id}/ee_pose"));
+}
+
+/// Makes `peer` an ideal arm: its EE on `pose_topic` starts at `p` in `frame` and then reports
+/// the last target it received on `target_topic`.
+#[allow(dead_code)]
+pub fn ideal_arm_on(peer: &Peer, target_topic: &str, pose_topic: &str, frame: &str, p: [f64; 3]) {
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    peer.set_feedback(pose_topic, pose_json(peer.flavour, frame, p, identity));
+    peer.echo(target_topic, pose_topic);
 }
 
 /// A holonomic mobile manipulator `id` on its own ROS 1 bridge `peer`, localised by its
