@@ -307,7 +307,10 @@ async fn a_slowloris_is_closed_after_the_header_timeout() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn more_connections_than_the_open_file_limit_still_let_the_operator_in() {
-    let server = Server::start_limited(&["serve", "--config", "config/sim-paper.toml"], Some(1024));
+    let server = Server::start_limited(
+        &["serve", "--config", "config/sim-paper.toml"],
+        &[(libc::RLIMIT_NOFILE, 1024)],
+    );
     let mut held = Vec::new();
     for _ in 0..1100 {
         match tokio::time::timeout(Duration::from_secs(2), TcpStream::connect(&server.addr)).await {

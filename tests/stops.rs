@@ -1,5 +1,5 @@
 //! Stops that are never lost (issue 11): an e-stop or a deadman release after a flood of other
-//! messages, every catchable signal, and commands that arrive after a stall. Each test drives
+//! messages, every signal whose default would end the process, a file-size limit, and commands that arrive after a stall. Each test drives
 //! the real binary over real sockets.
 
 mod common;
@@ -132,15 +132,25 @@ reach = {{ max_radius = 0.9 }}
     file
 }
 
-/// Drives the ROS base, sends `signal` to the console, and checks that the last velocity the
-/// robot received is zero and that the console exited cleanly.
-fn signal_stops_the_robot(signal: &str) {
+/// Drives the ROS base while recording, sends `signal` (a name `kill` knows) to the console, and
+/// checks that the last velocity the robot received is zero, that the recording was finished
+/// (its summary written) and that the console exited cleanly when `asked`, with an error naming
+/// the signal otherwise.
+fn signal_stops_the_robot(signal: &str, asked: bool) {
     let rt = Runtime::new().expect("runtime");
     let peer = Peer::start(&rt, Flavour::Ros2);
     let dir =
         std::env::temp_dir().join(format!("coop-teleop-stops-{signal}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     let file = ros_base_config(&peer, &dir);
-    let server = Server::start(file.to_str().expect("path"));
+    let record = dir.join("rec");
+    let server = Server::start_with(&[
+        "serve",
+        "--config",
+        file.to_str().expect("path"),
+        "--record",
+        record.to_str().expect("path"),
+    ]);
     rt.block_on(async {
         let mut op = Operator::connect(&server).await;
         op.select(1, &["dingo.base"]).await;
@@ -170,7 +180,12 @@ fn signal_stops_the_robot(signal: &str) {
         }
         // Keep the deadman held: the signal, not the operator, must stop the robot.
         let status = server.signal_and_wait(signal);
-        assert!(status.success(), "SIG{signal}: a clean exit ({status})");
+        if asked {
+            assert!(status.success(), "SIG{signal}: a clean exit ({status})");
+        } else {
+            // Stopped the console's way (an exit code), not killed by the signal.
+            assert_eq!(status.code(), Some(1), "SIG{signal}: {status}");
+        }
         tokio::time::sleep(Duration::from_millis(100)).await;
         let twists: Vec<Value> = peer
             .log()
@@ -193,23 +208,116 @@ fn signal_stops_the_robot(signal: &str) {
         }
         drop(op);
     });
+    let bytes = std::fs::read(the_recording(&record)).expect("read the recording");
+    let summary = mcap::Summary::read(&bytes).expect("a readable recording");
+    assert!(
+        summary.is_some_and(|s| !s.chunk_indexes.is_empty()),
+        "SIG{signal}: the recording was finished with its summary and indexes"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn sighup_sends_zero_to_a_rosbridge_robot() {
-    signal_stops_the_robot("HUP");
+    signal_stops_the_robot("HUP", true);
 }
 
 #[test]
 fn sigquit_sends_zero_to_a_rosbridge_robot() {
-    signal_stops_the_robot("QUIT");
+    signal_stops_the_robot("QUIT", true);
 }
 
 #[test]
 fn sigint_and_sigterm_send_zero_to_a_rosbridge_robot() {
-    signal_stops_the_robot("INT");
-    signal_stops_the_robot("TERM");
+    signal_stops_the_robot("INT", true);
+    signal_stops_the_robot("TERM", true);
+}
+
+/// Every other signal whose default action ends the process and that a process can catch: the
+/// robot is stopped and the recording finished before the console exits with an error.
+#[test]
+fn every_other_fatal_signal_stops_the_robot_and_finishes_the_recording() {
+    let signals = [
+        "USR1", "USR2", "ALRM", "XCPU", "VTALRM", "PROF", "PWR", "POLL", "STKFLT", "SYS", "TRAP",
+        "ABRT", "RTMIN", "RTMIN+7", "64",
+    ];
+    // (64: SIGRTMAX, by number.) Three at a time: each run is a console, a ROS peer and a drive.
+    for batch in signals.chunks(3) {
+        std::thread::scope(|scope| {
+            for signal in batch {
+                scope.spawn(move || signal_stops_the_robot(signal, false));
+            }
+        });
+    }
+}
+
+/// A file-size limit (`ulimit -f`, systemd's `LimitFSIZE=`) reached by the recording stops the
+/// recording with a warning, not the console: the operator keeps driving.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_file_size_limit_stops_the_recording_not_the_console() {
+    let dir = std::env::temp_dir().join(format!("coop-teleop-fsize-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let dir_arg = dir.display().to_string();
+    // 256 KiB: a few seconds of the paper's simulation.
+    let server = Server::start_limited(
+        &[
+            "serve",
+            "--config",
+            "config/sim-paper.toml",
+            "--record",
+            &dir_arg,
+        ],
+        &[(libc::RLIMIT_FSIZE, 256 * 1024)],
+    );
+    let mut op = Operator::connect(&server).await;
+    op.select(1, &["dingo.base"]).await;
+    op.arm_and_drive([0.4, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
+    op.client
+        .state_where(3.0, "recording", |s| s["record"]["active"] == true)
+        .await;
+    let stopped = op
+        .client
+        .state_where(30.0, "the recording stopped at the limit", |s| {
+            s["record"]["active"] == false
+        })
+        .await;
+    // The console goes on: the robot still drives under the operator.
+    let tick = stopped["tick"].as_u64().expect("tick");
+    let later = op
+        .client
+        .state_where(3.0, "later states", |s| {
+            s["tick"].as_u64().is_some_and(|t| t > tick + 100)
+        })
+        .await;
+    assert!(
+        !bases_still(&later),
+        "still driving: {}",
+        later["robots"][1]["base"]
+    );
+    let (_, body) = http_get(&server, "/api/events").await;
+    let events: Value = serde_json::from_str(&body).expect("events JSON");
+    let stop = events["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .rfind(|e| e["kind"] == "recording")
+        .expect("a recording event")
+        .clone();
+    assert_eq!(stop["level"], "warning", "{stop}");
+    assert!(
+        stop["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("write failed")),
+        "{stop}"
+    );
+    let len = std::fs::metadata(the_recording(&dir))
+        .expect("the file")
+        .len();
+    assert!(len <= 256 * 1024, "the file stays within the limit: {len}");
+    op.close().await;
+    let status = server.terminate();
+    assert!(status.success(), "a clean exit after the limit ({status})");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The operator drives the Dingo, the console is stopped (SIGSTOP) for a second while the

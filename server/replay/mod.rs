@@ -64,6 +64,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     let bind = args.bind.unwrap_or_else(|| plan.server.bind.clone());
     let runtime = crate::runtime::async_runtime()?;
     runtime.block_on(async move {
+        let mut signals = crate::runtime::signals::Signals::watch()?;
         let running = crate::web::replay::start(Arc::clone(&rec), &plan, &bind, args.speed).await?;
         tracing::info!(
             "replaying {}: system `{}`, {} states over {:.1} s, {} events, {} chunks \
@@ -80,29 +81,9 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
         println!("replay: {} (everyone observes; nothing moves)", rec.name);
         use std::io::Write;
         let _ = std::io::stdout().flush();
-        wait_for_signal().await?;
-        tracing::info!("replay stopped");
+        let why = signals.next().await?;
+        tracing::info!("replay stopped ({why})");
         running.shutdown().await;
         Ok(())
     })
-}
-
-async fn wait_for_signal() -> anyhow::Result<()> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        let mut term = signal(SignalKind::terminate()).context("cannot watch for SIGTERM")?;
-        let mut int = signal(SignalKind::interrupt()).context("cannot watch for SIGINT")?;
-        let mut hup = signal(SignalKind::hangup()).context("cannot watch for SIGHUP")?;
-        tokio::select! {
-            _ = term.recv() => {}
-            _ = int.recv() => {}
-            _ = hup.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    tokio::signal::ctrl_c()
-        .await
-        .context("cannot wait for Ctrl-C")?;
-    Ok(())
 }

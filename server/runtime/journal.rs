@@ -234,7 +234,7 @@ impl Worker {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
         }
-        self.stop_recording();
+        self.stop_recording(None);
     }
 
     fn control(&mut self, c: Control) {
@@ -276,15 +276,19 @@ impl Worker {
                     }
                 }
             }
-            Control::Stop => self.stop_recording(),
+            Control::Stop => self.stop_recording(None),
         }
     }
 
-    fn stop_recording(&mut self) {
+    /// Stops the recording: asked to (`failure` is `None`), or because a write failed (a full
+    /// disk, a file-size limit), which the event log reports as a warning with the reason.
+    fn stop_recording(&mut self, failure: Option<RecordError>) {
         let Some(r) = self.recorder.take() else {
             return;
         };
         let file = r.path.display().to_string();
+        // After a failed write this may fail the same way: what is on disk then reads up to its
+        // last whole chunk.
         match r.finish() {
             Ok(()) => tracing::info!("recording finished: {file}"),
             Err(e) => tracing::error!("recording {file} could not be finished: {e}"),
@@ -300,13 +304,20 @@ impl Worker {
             f.clone_from(&file);
         }
         let (tick, time) = self.now;
+        let (level, message) = match failure {
+            None => (EventLevel::Info, format!("recording stopped: {file}")),
+            Some(e) => (
+                EventLevel::Warning,
+                format!("recording stopped, a write failed: {e} ({file})"),
+            ),
+        };
         self.note(Event {
             tick,
             time,
             kind: EventKind::Recording,
-            level: EventLevel::Info,
+            level,
             parts: vec![],
-            message: format!("recording stopped: {file}"),
+            message,
         });
     }
 
@@ -351,7 +362,7 @@ impl Worker {
                 }
                 Err(e) => {
                     tracing::error!("recording failed, stopping it: {e}");
-                    self.stop_recording();
+                    self.stop_recording(Some(e));
                 }
             }
         }

@@ -2,14 +2,15 @@
 //!
 //! Lifecycle: [`Console::start`] loads nothing itself (it takes a [`Plan`]), starts the
 //! back ends the plan names, starts the control-loop thread and the HTTP/WebSocket server, and returns the
-//! bound address and operator token; [`Console::shutdown`] stops the server, then the loop
-//! (which sends every base a zero velocity), then drops the back ends. [`serve`] is the
+//! bound address and operator token; [`Console::shutdown`] stops the loop (which sends every
+//! base a zero velocity), then the servers, then finishes the recording. [`serve`] is the
 //! binary's `serve` command around it.
 
 mod backends;
 pub(crate) mod control_loop;
 pub(crate) mod desk;
 pub(crate) mod journal;
+pub mod signals;
 pub(crate) mod snapshot;
 pub(crate) mod timing;
 mod wake;
@@ -259,8 +260,12 @@ impl Console {
         })
     }
 
-    /// Stops the server and the loop (bases get zero velocity).
+    /// Stops the loop first (every base gets zero velocity, at once), then the servers, then
+    /// finishes the recording.
     pub async fn shutdown(mut self) {
+        if let Some(c) = self.control.take() {
+            let _ = tokio::task::spawn_blocking(move || c.stop()).await;
+        }
         if let Some(tx) = self.stop_server.take() {
             let _ = tx.send(());
         }
@@ -274,9 +279,6 @@ impl Console {
         // Whatever observers' writers are left end with their runtime.
         drop(self.observer_lane.take());
         drop(self.gamepad.take());
-        if let Some(c) = self.control.take() {
-            let _ = tokio::task::spawn_blocking(move || c.stop()).await;
-        }
         // The loop is gone, so is the journal's input: it finishes the recording's file.
         let journal = Arc::clone(&self.journal);
         let _ = tokio::task::spawn_blocking(move || journal.join(Duration::from_secs(5))).await;
@@ -398,45 +400,12 @@ fn stop_on_panic() {
 }
 
 /// Why the console stops.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 enum Ending {
     /// A signal asked it to (its name).
-    Signal(&'static str),
+    Signal(String),
     /// A panic somewhere.
     Fatal,
-}
-
-/// Resolves on SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal closed) or SIGQUIT, or on
-/// [`fatal`]: each of them stops every robot before the process exits.
-async fn shutdown_signal() -> anyhow::Result<Ending> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        let watch = |kind: SignalKind, name: &str| {
-            signal(kind).with_context(|| format!("cannot watch for {name}"))
-        };
-        let mut term = watch(SignalKind::terminate(), "SIGTERM")?;
-        let mut hup = watch(SignalKind::hangup(), "SIGHUP")?;
-        let mut quit = watch(SignalKind::quit(), "SIGQUIT")?;
-        let mut int = watch(SignalKind::interrupt(), "SIGINT")?;
-        Ok(tokio::select! {
-            _ = int.recv() => Ending::Signal("SIGINT"),
-            _ = term.recv() => Ending::Signal("SIGTERM"),
-            _ = hup.recv() => Ending::Signal("SIGHUP"),
-            _ = quit.recv() => Ending::Signal("SIGQUIT"),
-            _ = FATAL.notified() => Ending::Fatal,
-        })
-    }
-    #[cfg(not(unix))]
-    {
-        Ok(tokio::select! {
-            r = tokio::signal::ctrl_c() => {
-                r.context("cannot wait for Ctrl-C")?;
-                Ending::Signal("Ctrl-C")
-            }
-            _ = FATAL.notified() => Ending::Fatal,
-        })
-    }
 }
 
 /// Logs to stderr at `RUST_LOG` (default `info`): the binary's servers (`serve`, `replay`).
@@ -468,6 +437,8 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     };
     let runtime = async_runtime()?;
     runtime.block_on(async move {
+        // Before anything moves: from here on no signal ends the process unseen.
+        let mut signals = signals::Signals::watch()?;
         tracing::info!(
             "system `{}` from {source}: {} arm(s), {} base(s)",
             plan.system.name,
@@ -510,15 +481,23 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         }
         use std::io::Write;
         let _ = std::io::stdout().flush();
-        let ending = shutdown_signal().await?;
-        let why = match ending {
-            Ending::Signal(name) => name,
+        let ending = tokio::select! {
+            name = signals.next() => Ending::Signal(name?),
+            _ = FATAL.notified() => Ending::Fatal,
+        };
+        let why = match &ending {
+            Ending::Signal(name) => name.as_str(),
             Ending::Fatal => "internal error",
         };
         tracing::info!("shutting down ({why}): stopping all bases");
         console.shutdown().await;
         if matches!(ending, Ending::Fatal) || FATAL_SET.load(std::sync::atomic::Ordering::SeqCst) {
             anyhow::bail!("the console stopped after an internal error (every base was sent zero)");
+        }
+        if let Ending::Signal(name) = &ending
+            && !signals::ASKED.contains(&name.as_str())
+        {
+            anyhow::bail!("the console was stopped by {name} (every base was sent zero)");
         }
         Ok(())
     })

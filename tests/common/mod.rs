@@ -18,6 +18,8 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async_with_config};
 
 pub const TOKEN: &str = "test-token-1234";
+/// A resource of `setrlimit` (`libc::RLIMIT_NOFILE`, …).
+pub type Resource = libc::__rlimit_resource_t;
 type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
 /// A running console (killed on drop).
@@ -70,24 +72,27 @@ impl Server {
 
     /// Starts the binary with these arguments plus a free port and the test token.
     pub fn start_with(args: &[&str]) -> Server {
-        Server::start_limited(args, None)
+        Server::start_limited(args, &[])
     }
 
-    /// As [`Server::start_with`], with the process's open-file limit (soft and hard) set to
-    /// `nofile` when given.
-    pub fn start_limited(args: &[&str], nofile: Option<u64>) -> Server {
+    /// As [`Server::start_with`], with these resource limits (soft and hard) set on the
+    /// process, e.g. `(libc::RLIMIT_NOFILE, 256)` or `(libc::RLIMIT_FSIZE, bytes)`.
+    pub fn start_limited(args: &[&str], limits: &[(Resource, u64)]) -> Server {
         let mut command = Command::new(env!("CARGO_BIN_EXE_coop-teleop"));
-        if let Some(limit) = nofile {
+        if !limits.is_empty() {
             use std::os::unix::process::CommandExt;
+            let limits = limits.to_vec();
             // SAFETY: setrlimit is async-signal-safe and touches only its argument.
             unsafe {
                 command.pre_exec(move || {
-                    let lim = libc::rlimit {
-                        rlim_cur: limit,
-                        rlim_max: limit,
-                    };
-                    if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
-                        return Err(std::io::Error::last_os_error());
+                    for &(resource, limit) in &limits {
+                        let lim = libc::rlimit {
+                            rlim_cur: limit,
+                            rlim_max: limit,
+                        };
+                        if libc::setrlimit(resource, &lim) != 0 {
+                            return Err(std::io::Error::last_os_error());
+                        }
                     }
                     Ok(())
                 });
